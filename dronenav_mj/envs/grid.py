@@ -1,0 +1,130 @@
+"""GridNavEnv: the paper's discrete N×N world, pure Python/numpy."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dronenav_mj import mdp
+from dronenav_mj.maps import Cell, GridMap
+
+
+class GridNavEnv(gym.Env):
+    """Discrete grid navigation: Discrete(4) actions, the reward table and observations of mdp.py."""
+
+    metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
+
+    def __init__(
+        self,
+        map: GridMap | str | Path = "paper10",
+        obs_mode: str = "paper",
+        reward: mdp.RewardConfig | dict | None = None,
+        max_episode_steps: int | None = None,
+        start_goal: str = "fixed",
+        render_mode: str | None = None,
+        patch_size: int = mdp.DEFAULT_PATCH,
+        start: Cell | None = None,
+        goal: Cell | None = None,
+        cell_pixels: int = 32,
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"unknown render_mode {render_mode!r} (choose from rgb_array, ansi)")
+        self.task = mdp.NavTask(
+            map, obs_mode, reward, max_episode_steps, start_goal, patch_size, start, goal
+        )
+        self.grid = self.task.grid
+        self.obs_mode = obs_mode
+        self.max_episode_steps = self.task.max_episode_steps
+        self.render_mode = render_mode
+        self.cell_pixels = cell_pixels
+        self.action_space = mdp.action_space()
+        self.observation_space = self.task.observation_space
+        self._cell: Cell = self.grid.start
+        self._goal: Cell = self.grid.goal
+        self._table = self.task.table(self._goal)
+        self._steps = 0
+        self._trail: list[Cell] = [self._cell]
+        self._last: dict[str, Any] = {}
+
+    @property
+    def obs_scale(self) -> np.ndarray:
+        """Factors turning observations into the integer cell features (tabular keys)."""
+        return self.task.obs_scale
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._cell, self._goal = self.task.sample_pair(self.np_random, options)
+        self._table = self.task.table(self._goal)
+        self._steps = 0
+        self._trail = [self._cell]
+        self._last = {}
+        x, y = self._cell
+        info = {
+            "cell": self._cell,
+            "goal": self._goal,
+            "distance": mdp.manhattan(self._cell, self._goal),
+        }
+        return self._table[y, x].copy(), info
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = mdp.check_action(action)
+        before = self._cell
+        outcome, after = mdp.grid_transition(self.grid, before, a, self._goal)
+        reward, terminated, info = mdp.step_reward_and_info(
+            self.task.reward, outcome, before, after, self._goal
+        )
+        if outcome != mdp.COLLISION:
+            self._cell = after
+        self._steps += 1
+        truncated = not terminated and self._steps >= self.max_episode_steps
+        info["TimeLimit.truncated"] = truncated
+        self._trail.append(after)
+        self._last = {"action": a, "reward": reward, "outcome": outcome}
+        x, y = after
+        return self._table[y, x].copy(), reward, terminated, truncated, info
+
+    @property
+    def cell(self) -> Cell:
+        """The drone's current cell."""
+        return self._cell
+
+    @property
+    def goal(self) -> Cell:
+        """The current episode's goal cell."""
+        return self._goal
+
+    def render(self) -> np.ndarray | str | None:
+        if self.render_mode == "ansi":
+            return self._render_ansi()
+        if self.render_mode == "rgb_array":
+            from dronenav_mj.render import grid_frame
+
+            return grid_frame(self.grid, self._cell, self._goal, self._trail, self.cell_pixels)
+        return None
+
+    def _render_ansi(self) -> str:
+        rows = []
+        for y in range(self.grid.size - 1, -1, -1):
+            row = []
+            for x in range(self.grid.size):
+                c = (x, y)
+                if c == self._cell:
+                    row.append("D")
+                elif c == self._goal:
+                    row.append("G")
+                elif c in self.grid.obstacles:
+                    row.append("#")
+                elif c in self._trail:
+                    row.append("*")
+                else:
+                    row.append(".")
+            rows.append("".join(row))
+        status = f"step {self._steps}"
+        if self._last:
+            status += f"  action {mdp.ACTION_NAMES[self._last['action']]}  reward {self._last['reward']:+.2f}  {self._last['outcome']}"
+        return "\n".join(rows) + "\n" + status + "\n"

@@ -1,0 +1,313 @@
+"""The navigation MDP shared by the grid and physics worlds: actions, rewards, observations, info."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+from gymnasium import spaces
+
+from dronenav_mj.maps import NEIGHBOURS, Cell, GridMap
+
+UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
+ACTION_NAMES = ("up", "down", "left", "right")
+MOVES: tuple[Cell, ...] = NEIGHBOURS
+"""Cell offset (dx, dy) of each action, indexed by action."""
+
+GOAL, COLLISION, OFF_GRID, MOVE = "goal", "collision", "off_grid", "move"
+OUTCOMES = (GOAL, COLLISION, OFF_GRID, MOVE)
+
+OBS_MODES = ("paper", "relative", "patch")
+DEFAULT_PATCH = 5
+
+
+def action_space() -> spaces.Discrete:
+    """Discrete(4): 0 up (+y), 1 down (-y), 2 left (-x), 3 right (+x)."""
+    return spaces.Discrete(4)
+
+
+def check_action(action: object) -> int:
+    """The action as an int in 0..3, or ValueError naming the bad value."""
+    try:
+        a = int(action)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be an integer in 0..3, got {action!r}") from None
+    if a != action or not 0 <= a <= 3:
+        raise ValueError(f"action must be an integer in 0..3, got {action!r}")
+    return a
+
+
+# ---------------------------------------------------------------- rewards
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Every number of the reward table (DESIGN.md §2); shaping adds k·(d_before − d_after)."""
+
+    goal: float = 10.0
+    collision: float = -10.0
+    off_grid: float = -1.0
+    step: float = -0.1
+    distance_shaping: float = 0.0
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"reward {f.name} must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"reward {f.name} must be finite, got {value!r}")
+            object.__setattr__(self, f.name, float(value))
+
+    @classmethod
+    def from_dict(cls, values: dict) -> RewardConfig:
+        """Build from a dict, rejecting unknown keys by name."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - known)
+        if unknown:
+            raise ValueError(
+                f"unknown reward key {unknown[0]!r} (known: {', '.join(sorted(known))})"
+            )
+        return cls(**values)
+
+    def to_dict(self) -> dict:
+        """Plain dict of the weights."""
+        return asdict(self)
+
+
+def outcome_reward(cfg: RewardConfig, outcome: str) -> float:
+    """The reward-table row of an outcome (exactly one applies to a step)."""
+    if outcome == MOVE:
+        return cfg.step
+    if outcome == GOAL:
+        return cfg.goal
+    if outcome == COLLISION:
+        return cfg.collision
+    return cfg.off_grid
+
+
+def manhattan(a: Cell, b: Cell) -> int:
+    """4-connected distance between two cells, ignoring obstacles."""
+    return abs(a[0] - b[0]) + abs(a[1] - b[1])
+
+
+def grid_transition(grid: GridMap, cell: Cell, action: int, goal: Cell) -> tuple[str, Cell]:
+    """The discrete world's outcome of an action and the cell it leads to."""
+    dx, dy = MOVES[action]
+    nxt = (cell[0] + dx, cell[1] + dy)
+    if not (0 <= nxt[0] < grid.size and 0 <= nxt[1] < grid.size):
+        return OFF_GRID, cell
+    if nxt in grid.obstacles:
+        return COLLISION, nxt
+    if nxt == goal:
+        return GOAL, nxt
+    return MOVE, nxt
+
+
+def step_reward_and_info(
+    cfg: RewardConfig, outcome: str, cell_before: Cell, cell_after: Cell, goal: Cell
+) -> tuple[float, bool, dict]:
+    """Reward, terminated flag and the shared `info` of one step, given its outcome."""
+    d_before = manhattan(cell_before, goal)
+    d_after = manhattan(cell_after, goal) if outcome in (MOVE, GOAL) else d_before
+    base = outcome_reward(cfg, outcome)
+    shaping = cfg.distance_shaping * (d_before - d_after)
+    info = {
+        "is_success": outcome == GOAL,
+        "collision": outcome == COLLISION,
+        "off_grid": outcome == OFF_GRID,
+        "outcome": outcome,
+        "cell": cell_after,
+        "distance": d_after,
+        "reward_outcome": base,
+        "reward_shaping": shaping,
+    }
+    return base + shaping, outcome in (GOAL, COLLISION), info
+
+
+# ---------------------------------------------------------------- observations
+
+
+def check_obs_mode(mode: str, patch_size: int = DEFAULT_PATCH) -> None:
+    """ValueError unless mode is one of OBS_MODES and the patch size is odd and ≥ 3."""
+    if mode not in OBS_MODES:
+        raise ValueError(f"unknown obs_mode {mode!r} (choose from {', '.join(OBS_MODES)})")
+    if (
+        isinstance(patch_size, bool)
+        or not isinstance(patch_size, int)
+        or patch_size < 3
+        or patch_size % 2 == 0
+    ):
+        raise ValueError(f"patch_size must be an odd integer ≥ 3, got {patch_size!r}")
+
+
+def obs_size(mode: str, patch_size: int = DEFAULT_PATCH) -> int:
+    """Length of the observation vector of a mode."""
+    check_obs_mode(mode, patch_size)
+    return {"paper": 4, "relative": 8, "patch": 8 + patch_size * patch_size}[mode]
+
+
+def observation_space(mode: str, patch_size: int = DEFAULT_PATCH) -> spaces.Box:
+    """Box(-1, 1, (obs_size,), float32)."""
+    return spaces.Box(-1.0, 1.0, (obs_size(mode, patch_size),), dtype=np.float32)
+
+
+def observe_cell(
+    grid: GridMap, cell: Cell, goal: Cell, mode: str, patch_size: int = DEFAULT_PATCH
+) -> np.ndarray:
+    """The observation of the drone sitting at the centre of `cell` (DESIGN.md §2)."""
+    n1 = grid.size - 1
+    x, y = cell
+    gx, gy = goal
+    if mode == "paper":
+        near = any((x + dx, y + dy) in grid.obstacles for dx, dy in MOVES)
+        vec = [x / n1, y / n1, manhattan(cell, goal) / (2 * n1), float(near)]
+    else:
+        blocked = [float(not grid.is_free((x + dx, y + dy))) for dx, dy in MOVES]
+        vec = [x / n1, y / n1, (gx - x) / n1, (gy - y) / n1, *blocked]
+        if mode == "patch":
+            r = patch_size // 2
+            for py in range(y + r, y - r - 1, -1):
+                for px in range(x - r, x + r + 1):
+                    vec.append(float(not grid.is_free((px, py))))
+    return np.asarray(vec, dtype=np.float32)
+
+
+def observation_table(
+    grid: GridMap, goal: Cell, mode: str, patch_size: int = DEFAULT_PATCH
+) -> np.ndarray:
+    """Observations of every cell for one goal, indexed [y, x] (the grid world's fast path)."""
+    table = np.zeros((grid.size, grid.size, obs_size(mode, patch_size)), dtype=np.float32)
+    for y in range(grid.size):
+        for x in range(grid.size):
+            table[y, x] = observe_cell(grid, (x, y), goal, mode, patch_size)
+    return table
+
+
+def set_position(obs: np.ndarray, mode: str, x: float, y: float, goal: Cell, n: int) -> None:
+    """Overwrite the position terms of a cell observation with a continuous position (cell units)."""
+    n1 = n - 1
+    obs[0] = min(max(x / n1, 0.0), 1.0)
+    obs[1] = min(max(y / n1, 0.0), 1.0)
+    if mode != "paper":
+        obs[2] = min(max((goal[0] - x) / n1, -1.0), 1.0)
+        obs[3] = min(max((goal[1] - y) / n1, -1.0), 1.0)
+
+
+def obs_scale(mode: str, n: int, patch_size: int = DEFAULT_PATCH) -> np.ndarray:
+    """Per-component factors that turn an observation into the integers of its cell features."""
+    n1 = n - 1
+    if mode == "paper":
+        return np.array([n1, n1, 2 * n1, 1], dtype=np.float64)
+    scale = [n1] * 4 + [1] * 4
+    if mode == "patch":
+        scale += [1] * (patch_size * patch_size)
+    return np.array(scale, dtype=np.float64)
+
+
+def obs_key(obs: np.ndarray, scale: np.ndarray) -> bytes:
+    """Hashable key of the discrete cell features behind an observation (for tabular agents)."""
+    return np.rint(np.asarray(obs, dtype=np.float64) * scale).astype(np.int16).tobytes()
+
+
+# ---------------------------------------------------------------- the task both worlds pose
+
+START_GOAL_MODES = ("fixed", "random")
+
+
+class NavTask:
+    """What both worlds share: the map, reward config, observation model, time limit, start/goal."""
+
+    def __init__(
+        self,
+        map: GridMap | str | Path,
+        obs_mode: str = "paper",
+        reward: RewardConfig | dict | None = None,
+        max_episode_steps: int | None = None,
+        start_goal: str = "fixed",
+        patch_size: int = DEFAULT_PATCH,
+        start: Cell | None = None,
+        goal: Cell | None = None,
+        exclude_pairs: Iterable[tuple[Cell, Cell]] | None = None,
+    ) -> None:
+        from dronenav_mj.maps import load_map
+
+        self.grid = load_map(map, start, goal)
+        check_obs_mode(obs_mode, patch_size)
+        self.obs_mode = obs_mode
+        self.patch_size = patch_size
+        if reward is None:
+            reward = RewardConfig()
+        elif isinstance(reward, dict):
+            reward = RewardConfig.from_dict(reward)
+        elif not isinstance(reward, RewardConfig):
+            raise ValueError(
+                f"reward must be a RewardConfig or a dict, got {type(reward).__name__}"
+            )
+        self.reward = reward
+        n = self.grid.size
+        if max_episode_steps is None:
+            max_episode_steps = 4 * n * n
+        if (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, int)
+            or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps must be a positive integer, got {max_episode_steps!r}"
+            )
+        self.max_episode_steps = max_episode_steps
+        if start_goal not in START_GOAL_MODES:
+            raise ValueError(f"unknown start_goal {start_goal!r} (choose from fixed, random)")
+        self.start_goal = start_goal
+        self.exclude_pairs = frozenset(
+            (tuple(s), tuple(g))
+            for s, g in (exclude_pairs or ())  # type: ignore[misc]
+        )
+        self.observation_space = observation_space(obs_mode, patch_size)
+        self.obs_scale = obs_scale(obs_mode, n, patch_size)
+        self._component = sorted(self.grid.reachable_from(self.grid.start))
+        self._tables: dict[Cell, np.ndarray] = {}
+
+    def table(self, goal: Cell) -> np.ndarray:
+        """Observation table of every cell for `goal` (cached)."""
+        table = self._tables.get(goal)
+        if table is None:
+            if len(self._tables) > 256:
+                self._tables.clear()
+            table = self._tables[goal] = observation_table(
+                self.grid, goal, self.obs_mode, self.patch_size
+            )
+        return table
+
+    def sample_pair(
+        self, rng: np.random.Generator, options: dict | None = None
+    ) -> tuple[Cell, Cell]:
+        """The episode's (start, goal): options override, else fixed or sampled with `rng`."""
+        options = options or {}
+        unknown = set(options) - {"start", "goal"}
+        if unknown:
+            raise ValueError(f"unknown reset option {sorted(unknown)[0]!r} (known: start, goal)")
+        if self.start_goal == "random" and not ("start" in options and "goal" in options):
+            start, goal = self._random_pair(rng)
+        else:
+            start, goal = self.grid.start, self.grid.goal
+        start = tuple(options.get("start", start))  # type: ignore[assignment]
+        goal = tuple(options.get("goal", goal))  # type: ignore[assignment]
+        if "start" in options or "goal" in options:
+            self.grid.check_pair(start, goal)
+        return start, goal
+
+    def _random_pair(self, rng: np.random.Generator) -> tuple[Cell, Cell]:
+        cells = self._component
+        if len(cells) < 2:
+            raise ValueError("the map has fewer than two connected free cells")
+        for _ in range(10_000):
+            i, j = rng.choice(len(cells), size=2, replace=False)
+            pair = (cells[int(i)], cells[int(j)])
+            if pair not in self.exclude_pairs:
+                return pair
+        raise ValueError("every start/goal pair of the map is excluded")
