@@ -390,7 +390,7 @@ def random_map(n: int, density: float, seed: int, max_tries: int = 1000) -> Grid
     rng = np.random.default_rng(seed)
     count = int(round(density * n * n))
     cells = [(x, y) for y in range(n) for x in range(n) if (x, y) not in (start, goal)]
-    count = min(count, len(cells))
+    count = min(count, len(cells) - (2 * n - 3))  # leave room for at least one path
     for _ in range(max_tries):
         idx = rng.choice(len(cells), size=count, replace=False)
         obstacles = frozenset(cells[i] for i in idx)

@@ -29,11 +29,20 @@ class GridNavEnv(gym.Env):
         start: Cell | None = None,
         goal: Cell | None = None,
         cell_pixels: int = 32,
+        exclude_pairs: list[tuple[Cell, Cell]] | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r} (choose from rgb_array, ansi)")
         self.task = mdp.NavTask(
-            map, obs_mode, reward, max_episode_steps, start_goal, patch_size, start, goal
+            map,
+            obs_mode,
+            reward,
+            max_episode_steps,
+            start_goal,
+            patch_size,
+            start,
+            goal,
+            exclude_pairs,
         )
         self.grid = self.task.grid
         self.obs_mode = obs_mode

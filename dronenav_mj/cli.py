@@ -1,0 +1,261 @@
+"""The `dronenav-mj` command: train, eval, maps (and more subcommands as they land)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+EXIT_USAGE = 2
+
+
+class UserError(Exception):
+    """An error in what the user asked for: reported as one line, exit code 2."""
+
+
+def _cell(text: str) -> tuple[int, int]:
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return int(parts[0]), int(parts[1])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y (two integers), got {text!r}") from None
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a non-negative integer, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argparse tree of every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="dronenav-mj", description="Drone navigation benchmark: grid world and MuJoCo physics."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("train", help="train an agent and write a run directory")
+    p.add_argument(
+        "--algo", default=None, help="qlearning, dqn, double-dqn, dueling-dqn, anidvn, ..."
+    )
+    p.add_argument("--world", choices=["grid", "physics"], default=None)
+    p.add_argument("--map", default=None, help="built-in name, random:N:DENSITY:SEED or a file")
+    p.add_argument("--episodes", type=_positive_int, default=None)
+    p.add_argument("--seed", type=_seed, default=None)
+    p.add_argument("--obs", choices=["paper", "relative", "patch"], default=None)
+    p.add_argument("--start-goal", choices=["fixed", "random"], default=None)
+    p.add_argument("--start", type=_cell, default=None, help="X,Y")
+    p.add_argument("--goal", type=_cell, default=None, help="X,Y")
+    p.add_argument("--config", type=Path, default=None, help="TOML file of run settings")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("eval", help="evaluate a trained run greedily")
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("--world", choices=["grid", "physics"], default=None)
+    p.add_argument("--map", default=None)
+    p.add_argument("--episodes", type=_positive_int, default=10)
+    p.add_argument("--start-goal", choices=["fixed", "random"], default=None)
+    p.add_argument("--start", type=_cell, default=None)
+    p.add_argument("--goal", type=_cell, default=None)
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument(
+        "--json", type=Path, default=None, help="output file (default RUN_DIR/eval.json)"
+    )
+
+    p = sub.add_parser("maps", help="list or show maps")
+    msub = p.add_subparsers(dest="maps_command", required=True)
+    msub.add_parser("list", help="list the built-in maps")
+    ps = msub.add_parser("show", help="show a map")
+    ps.add_argument("map")
+    ps.add_argument("--start", type=_cell, default=None)
+    ps.add_argument("--goal", type=_cell, default=None)
+    ps.add_argument("--json", action="store_true")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point: run a subcommand; user errors are one line on stderr and exit code 2."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        handler = {"train": cmd_train, "eval": cmd_eval, "maps": cmd_maps}[args.command]
+        return handler(args)
+    except (UserError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        print(f"dronenav-mj {args.command}: error: {message}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("dronenav-mj: interrupted", file=sys.stderr)
+        return 130
+
+
+def _load_toml(path: Path) -> dict[str, Any]:
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    if not path.is_file():
+        raise UserError(f"{path}: config file not found")
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise UserError(f"{path}: not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"{path}: invalid TOML ({exc})") from None
+
+
+TOML_TOP_KEYS = {"algo", "world", "map", "episodes", "seed", "obs", "start_goal", "start", "goal"}
+TOML_TABLES = {"agent", "reward", "env"}
+
+
+def run_config_from_args(args: argparse.Namespace) -> Any:
+    """Merge defaults, the TOML file, the flags and `--set` into a RunConfig."""
+    from dronenav_mj.train import RunConfig, split_overrides
+
+    cfg = RunConfig()
+    values: dict[str, Any] = {}
+    if args.config is not None:
+        data = _load_toml(args.config)
+        for key, value in data.items():
+            if key in TOML_TABLES:
+                if not isinstance(value, dict):
+                    raise UserError(f"{args.config}: [{key}] must be a table")
+                values[key] = dict(value)
+            elif key in TOML_TOP_KEYS:
+                values["obs_mode" if key == "obs" else key] = value
+            else:
+                known = ", ".join(sorted(TOML_TOP_KEYS | TOML_TABLES))
+                raise UserError(f"{args.config}: unknown key {key!r} (known: {known})")
+    flag_map = {
+        "algo": args.algo,
+        "world": args.world,
+        "map": args.map,
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "obs_mode": args.obs,
+        "start_goal": args.start_goal,
+        "start": args.start,
+        "goal": args.goal,
+    }
+    values.update({k: v for k, v in flag_map.items() if v is not None})
+    for key, value in values.items():
+        if key in ("start", "goal") and value is not None:
+            value = tuple(value)
+        setattr(cfg, key, value)
+    for key, expected in (("episodes", int), ("seed", int), ("algo", str), ("map", str)):
+        value = getattr(cfg, key)
+        if isinstance(value, bool) or not isinstance(value, expected):
+            raise UserError(f"{key} must be {expected.__name__}, got {value!r}")
+    agent, reward, env = split_overrides(args.overrides, cfg.world)
+    cfg.agent = {**cfg.agent, **agent}
+    cfg.reward = {**cfg.reward, **reward}
+    cfg.env = {**cfg.env, **env}
+    return cfg
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    """`train`: one run directory."""
+    import torch
+
+    from dronenav_mj.train import train_run
+
+    torch.set_num_threads(1)
+    cfg = run_config_from_args(args)
+    summary = train_run(cfg, args.out, progress=not args.no_progress)
+    print(
+        f"trained {cfg.algo} on {cfg.map} ({cfg.world}) for {summary['episodes']} episodes, "
+        f"{summary['env_steps']} steps in {summary['wall_s']:.1f}s; "
+        f"last-100 success {summary['final_success_rate']:.2f}, "
+        f"collisions {summary['total_collisions']}  -> {args.out}"
+    )
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    """`eval`: greedy episodes of a trained run; prints a table and writes JSON."""
+    import torch
+
+    from dronenav_mj.agents.registry import load_agent
+    from dronenav_mj.evaluate import EVAL_KEYS, agent_policy, evaluate
+    from dronenav_mj.train import env_from_config, load_run_config, split_overrides, write_json
+
+    torch.set_num_threads(1)
+    cfg = load_run_config(args.run_dir)
+    world = args.world or cfg.world
+    agent = load_agent(args.run_dir / "agent.pt")
+    _, reward, env_kw = split_overrides(args.overrides, world)
+    if reward:
+        cfg.reward = {**cfg.reward, **reward}
+    cfg.env = {**cfg.env, **env_kw}
+    overrides: dict[str, Any] = {}
+    if args.map is not None:
+        overrides.update(map=args.map, start=args.start, goal=args.goal)
+    elif args.start is not None or args.goal is not None:
+        overrides.update(start=args.start or cfg.start, goal=args.goal or cfg.goal)
+    if args.start_goal is not None:
+        overrides["start_goal"] = args.start_goal
+    env = env_from_config(cfg, world=world, **overrides)
+    if env.observation_space.shape[0] != agent.spec.obs_dim:
+        raise UserError(
+            f"agent expects observations of size {agent.spec.obs_dim}, env gives "
+            f"{env.observation_space.shape[0]}"
+        )
+    result = evaluate(env, agent_policy(agent), episodes=args.episodes, seed=args.seed)
+    env.close()
+    out = args.json or (args.run_dir / "eval.json")
+    if out.exists() and out.is_dir():
+        raise UserError(f"{out}: is a directory")
+    result["world"] = world
+    result["map"] = args.map or (cfg.map if isinstance(cfg.map, str) else cfg.map.name)
+    write_json(out, result)
+    print(f"{'metric':<16} value")
+    for key in EVAL_KEYS:
+        value = result[key]
+        print(f"{key:<16} {value:.3f}" if isinstance(value, float) else f"{key:<16} {value}")
+    print(f"-> {out}")
+    return 0
+
+
+def cmd_maps(args: argparse.Namespace) -> int:
+    """`maps list` and `maps show MAP`."""
+    from dronenav_mj.maps import BUILTIN_DESCRIPTIONS, load_map
+
+    if args.maps_command == "list":
+        for name, desc in BUILTIN_DESCRIPTIONS.items():
+            print(f"{name:<24} {desc}")
+        return 0
+    grid = load_map(args.map, args.start, args.goal)
+    info = grid.to_dict()
+    if args.json:
+        print(
+            json.dumps(
+                {k: info[k] for k in ("size", "obstacles", "start", "goal", "optimal_length")}
+            )
+        )
+        return 0
+    print(grid.to_text(), end="")
+    print(f"size {grid.size}x{grid.size}, {len(grid.obstacles)} obstacles")
+    print(f"start {grid.start}, goal {grid.goal}, A* optimal length {info['optimal_length']}")
+    return 0

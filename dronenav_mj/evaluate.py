@@ -1,0 +1,142 @@
+"""Greedy evaluation: episode rollouts, policies (agent, A*, random) and the per-run metrics."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dronenav_mj.maps import Cell, astar_path, optimal_length, path_actions
+
+Policy = Callable[[np.ndarray, dict[str, Any]], int]
+"""A policy maps (observation, last info) to an action."""
+
+EVAL_KEYS = (
+    "episodes",
+    "success_rate",
+    "collision_rate",
+    "timeout_rate",
+    "unstable_rate",
+    "mean_return",
+    "mean_length",
+    "path_ratio",
+)
+
+
+def agent_policy(agent: Any) -> Policy:
+    """The greedy policy of an agent (ε = 0)."""
+    return lambda obs, info: agent.act(obs, explore=False)
+
+
+def astar_policy(env: gym.Env) -> Policy:
+    """The A* oracle: from the current cell, the first move of a shortest path to the goal."""
+    base = env.unwrapped
+
+    def policy(obs: np.ndarray, info: dict[str, Any]) -> int:
+        path = astar_path(base.grid, base.cell, base.goal)
+        if path is None or len(path) < 2:
+            return 0
+        return path_actions(path[:2])[0]
+
+    return policy
+
+
+def random_policy(seed: int = 0) -> Policy:
+    """Uniformly random actions from a seeded generator."""
+    rng = np.random.default_rng(seed)
+    return lambda obs, info: int(rng.integers(4))
+
+
+def rollout(
+    env: gym.Env,
+    policy: Policy,
+    seed: int | None = None,
+    options: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Run one episode; return its outcome, length, return, cells and (physics) flight figures."""
+    obs, info = env.reset(seed=seed, options=options)
+    base = env.unwrapped
+    start, goal = base.cell, base.goal
+    cells: list[Cell] = [start]
+    total, length = 0.0, 0
+    physics_steps, flight_time = 0, 0.0
+    min_clearance = math.inf
+    terminated = truncated = False
+    while not (terminated or truncated):
+        action = policy(obs, info)
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += float(reward)
+        length += 1
+        cells.append(tuple(info["cell"]))
+        physics_steps += int(info.get("physics_steps", 0))
+        flight_time += float(info.get("action_time", 0.0))
+        if "min_clearance" in info:
+            min_clearance = min(min_clearance, float(info["min_clearance"]))
+    success = bool(info.get("is_success"))
+    optimum = optimal_length(base.grid, start, goal)
+    result: dict[str, Any] = {
+        "start": list(start),
+        "goal": list(goal),
+        "success": success,
+        "collision": bool(info.get("collision")),
+        "unstable": bool(info.get("unstable", False)),
+        "timeout": bool(truncated and not info.get("unstable", False)),
+        "return": total,
+        "length": length,
+        "optimal_length": optimum,
+        "path_ratio": length / optimum if success else math.nan,
+        "cells": [list(c) for c in cells],
+    }
+    if physics_steps:
+        result.update(
+            physics_steps=physics_steps,
+            flight_time=flight_time,
+            flown_distance=float(getattr(base, "flown_distance", math.nan)),
+            min_clearance=min_clearance,
+        )
+    return result
+
+
+def evaluate(
+    env: gym.Env,
+    policy: Policy,
+    episodes: int = 10,
+    seed: int = 0,
+    pairs: Sequence[tuple[Cell, Cell]] | None = None,
+) -> dict[str, Any]:
+    """Greedy episodes (on given start/goal pairs, or the env's own); rates and means over them."""
+    if episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes}")
+    results = []
+    for i in range(episodes):
+        options = None
+        if pairs:
+            s, g = pairs[i % len(pairs)]
+            options = {"start": tuple(s), "goal": tuple(g)}
+        results.append(rollout(env, policy, seed=seed if i == 0 else None, options=options))
+    return summarize(results)
+
+
+def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """Rates and means of a list of rollouts."""
+    n = len(results)
+    ok = [r for r in results if r["success"]]
+    out: dict[str, Any] = {
+        "episodes": n,
+        "success_rate": sum(r["success"] for r in results) / n,
+        "collision_rate": sum(r["collision"] for r in results) / n,
+        "timeout_rate": sum(r["timeout"] for r in results) / n,
+        "unstable_rate": sum(r["unstable"] for r in results) / n,
+        "mean_return": float(np.mean([r["return"] for r in results])),
+        "mean_length": float(np.mean([r["length"] for r in results])),
+        "path_ratio": float(np.mean([r["path_ratio"] for r in ok])) if ok else math.nan,
+    }
+    if "physics_steps" in results[0]:
+        for key in ("physics_steps", "flight_time", "flown_distance"):
+            out[f"mean_{key}"] = float(np.mean([r[key] for r in results]))
+        out["min_clearance"] = float(min(r["min_clearance"] for r in results))
+    out["rollouts"] = results
+    return out

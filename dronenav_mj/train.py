@@ -1,0 +1,405 @@
+"""One training loop for every agent and world: config, episode loop, logs and checkpoints."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from dronenav_mj import mdp
+from dronenav_mj.agents.base import Agent, EnvSpec, atomic_write_bytes, coerce, save_checkpoint
+from dronenav_mj.maps import Cell, load_map
+
+WORLDS = ("grid", "physics")
+METRIC_COLUMNS = (
+    "episode",
+    "env_steps",
+    "return",
+    "length",
+    "success",
+    "collision",
+    "off_grid",
+    "epsilon",
+    "loss",
+    "wall_s",
+)
+
+GRID_ENV_KEYS: dict[str, Any] = {"max_episode_steps": 0, "patch_size": mdp.DEFAULT_PATCH}
+PHYSICS_ENV_KEYS: dict[str, Any] = {
+    "wind": 0.0,
+    "gust": 0.0,
+    "mass_jitter": 0.0,
+    "sensor_noise": 0.0,
+    "max_action_time": 2.0,
+    "cell_size": 1.0,
+    "altitude": 1.0,
+}
+
+
+@dataclass
+class RunConfig:
+    """Everything that defines a training run (written to config.json)."""
+
+    algo: str = "qlearning"
+    world: str = "grid"
+    map: str = "paper10"
+    episodes: int = 2000
+    seed: int = 0
+    obs_mode: str = "paper"
+    start_goal: str = "fixed"
+    start: Cell | None = None
+    goal: Cell | None = None
+    agent: dict[str, Any] = field(default_factory=dict)
+    reward: dict[str, Any] = field(default_factory=dict)
+    env: dict[str, Any] = field(default_factory=dict)
+
+    def validate(self) -> None:
+        """ValueError naming the first bad field."""
+        if self.world not in WORLDS:
+            raise ValueError(f"unknown world {self.world!r} (choose from grid, physics)")
+        if (
+            isinstance(self.episodes, bool)
+            or not isinstance(self.episodes, int)
+            or self.episodes < 1
+        ):
+            raise ValueError(f"episodes must be a positive integer, got {self.episodes!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        mdp.check_obs_mode(self.obs_mode, int(self.env.get("patch_size", mdp.DEFAULT_PATCH)))
+        if self.start_goal not in mdp.START_GOAL_MODES:
+            raise ValueError(f"unknown start_goal {self.start_goal!r} (choose from fixed, random)")
+        mdp.RewardConfig.from_dict(self.reward)
+        allowed = dict(GRID_ENV_KEYS)
+        if self.world == "physics":
+            allowed.update(PHYSICS_ENV_KEYS)
+        for key in self.env:
+            if key not in allowed:
+                if key in PHYSICS_ENV_KEYS:
+                    raise ValueError(f"env key {key!r} applies only to --world physics")
+                raise ValueError(f"unknown env key {key!r} (known: {', '.join(sorted(allowed))})")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        d = asdict(self)
+        d["start"] = list(self.start) if self.start else None
+        d["goal"] = list(self.goal) if self.goal else None
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> RunConfig:
+        """Inverse of to_dict (unknown keys are an error)."""
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(d) - known - {"map_text", "version", "agent_config"})
+        if unknown:
+            raise ValueError(f"unknown config key {unknown[0]!r}")
+        kwargs = {k: v for k, v in d.items() if k in known}
+        for k in ("start", "goal"):
+            if kwargs.get(k) is not None:
+                kwargs[k] = tuple(kwargs[k])
+        return cls(**kwargs)
+
+
+def split_overrides(pairs: list[str], world: str) -> tuple[dict, dict, dict]:
+    """Route `--set key=value` strings to (agent, reward, env) dicts; values stay strings for agents."""
+    agent: dict[str, Any] = {}
+    reward: dict[str, Any] = {}
+    env: dict[str, Any] = {}
+    env_keys = dict(GRID_ENV_KEYS)
+    env_keys.update(PHYSICS_ENV_KEYS)
+    reward_defaults = mdp.RewardConfig().to_dict()
+    for item in pairs:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--set {item!r}: expected key=value")
+        if key.startswith("reward."):
+            name = key[len("reward.") :]
+            if name not in reward_defaults:
+                known = ", ".join(f"reward.{k}" for k in reward_defaults)
+                raise ValueError(f"--set {key}: unknown reward key (known: {known})")
+            reward[name] = coerce(value, reward_defaults[name], f"--set {key}")
+        elif key in env_keys:
+            if key in PHYSICS_ENV_KEYS and world != "physics":
+                raise ValueError(f"--set {key}: applies only to --world physics")
+            env[key] = coerce(value, env_keys[key], f"--set {key}")
+        else:
+            agent[key] = value
+    return agent, reward, env
+
+
+def make_env(
+    world: str,
+    map_spec: Any,
+    obs_mode: str = "paper",
+    reward: dict | None = None,
+    env_kwargs: dict | None = None,
+    start_goal: str = "fixed",
+    start: Cell | None = None,
+    goal: Cell | None = None,
+    render_mode: str | None = None,
+    exclude_pairs: Any = None,
+) -> gym.Env:
+    """Build a GridNavEnv or QuadNavEnv from plain config values."""
+    kwargs = dict(env_kwargs or {})
+    if kwargs.get("max_episode_steps") in (0, None):
+        kwargs.pop("max_episode_steps", None)
+    common = dict(
+        map=map_spec,
+        obs_mode=obs_mode,
+        reward=reward or None,
+        start_goal=start_goal,
+        start=start,
+        goal=goal,
+        render_mode=render_mode,
+        **kwargs,
+    )
+    if exclude_pairs:
+        common["exclude_pairs"] = exclude_pairs
+    if world == "grid":
+        from dronenav_mj.envs.grid import GridNavEnv
+
+        return GridNavEnv(**common)
+    if world == "physics":
+        from dronenav_mj.envs.physics import QuadNavEnv
+
+        return QuadNavEnv(**common)
+    raise ValueError(f"unknown world {world!r} (choose from grid, physics)")
+
+
+def env_from_config(cfg: RunConfig, world: str | None = None, **overrides: Any) -> gym.Env:
+    """The env a run config describes (optionally in another world)."""
+    world = world or cfg.world
+    env_kwargs = {k: v for k, v in cfg.env.items() if world == "physics" or k in GRID_ENV_KEYS}
+    kwargs = dict(
+        obs_mode=cfg.obs_mode,
+        reward=cfg.reward,
+        env_kwargs=env_kwargs,
+        start_goal=cfg.start_goal,
+        start=cfg.start,
+        goal=cfg.goal,
+    )
+    kwargs.update(overrides)
+    map_spec = kwargs.pop("map", cfg.map)
+    return make_env(world, map_spec, **kwargs)
+
+
+EpisodeHook = Callable[[dict[str, Any]], None]
+
+
+def fit(
+    agent: Agent,
+    env: gym.Env,
+    episodes: int,
+    seed: int,
+    on_episode: EpisodeHook | None = None,
+    progress: bool = False,
+    start_episode: int = 0,
+    env_steps: int = 0,
+    wall_offset: float = 0.0,
+) -> list[dict[str, Any]]:
+    """Train `agent` for `episodes` episodes; one metrics row per episode."""
+    from tqdm import tqdm
+
+    rows: list[dict[str, Any]] = []
+    t0 = time.perf_counter() - wall_offset
+    bar = tqdm(
+        total=episodes, initial=start_episode, disable=not progress, desc=agent.algo, unit="ep"
+    )
+    for episode in range(start_episode, episodes):
+        obs, _ = env.reset(seed=seed if episode == 0 else None)
+        ep_return, length, off_grid = 0.0, 0, 0
+        success = collision = False
+        while True:
+            action = agent.act(obs, explore=True)
+            next_obs, reward, terminated, truncated, info = env.step(action)
+            agent.observe(obs, action, float(reward), next_obs, terminated, truncated)
+            ep_return += float(reward)
+            length += 1
+            off_grid += bool(info.get("off_grid"))
+            obs = next_obs
+            if terminated or truncated:
+                success = bool(info.get("is_success"))
+                collision = bool(info.get("collision"))
+                break
+        env_steps += length
+        stats = agent.end_episode()
+        row = {
+            "episode": episode + 1,
+            "env_steps": env_steps,
+            "return": round(ep_return, 6),
+            "length": length,
+            "success": int(success),
+            "collision": int(collision),
+            "off_grid": off_grid,
+            "epsilon": stats.get("epsilon", math.nan),
+            "loss": stats.get("loss", math.nan),
+            "wall_s": round(time.perf_counter() - t0, 4),
+        }
+        for key, value in stats.items():
+            if key not in row:
+                row[key] = value
+        rows.append(row)
+        if on_episode is not None:
+            on_episode(row)
+        bar.update(1)
+        if progress and (episode + 1) % 25 == 0:
+            recent = rows[-100:]
+            bar.set_postfix(
+                ret=f"{np.mean([r['return'] for r in recent]):.2f}",
+                succ=f"{np.mean([r['success'] for r in recent]):.2f}",
+            )
+    bar.close()
+    return rows
+
+
+def metrics_csv(rows: list[dict[str, Any]]) -> str:
+    """CSV text of the metrics rows (base columns first, agent extras after)."""
+    extras: list[str] = []
+    for row in rows:
+        for key in row:
+            if key not in METRIC_COLUMNS and key not in extras:
+                extras.append(key)
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=[*METRIC_COLUMNS, *extras], lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: _fmt(v) for k, v in row.items()})
+    return buf.getvalue()
+
+
+def _fmt(value: Any) -> Any:
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        return f"{value:.6g}"
+    return value
+
+
+def write_json(path: str | Path, obj: Any) -> None:
+    """Atomic JSON write (NaN becomes null)."""
+    atomic_write_bytes(path, (json.dumps(_jsonable(obj), indent=2) + "\n").encode())
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, float):
+        return None if not math.isfinite(obj) else obj
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    return obj
+
+
+def prepare_out_dir(out: str | Path) -> Path:
+    """Check that `out` can become a new run directory; returns its temp sibling to write into."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()):
+        raise ValueError(
+            f"{out}: run directory already exists and is not empty (choose another --out)"
+        )
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.exists():
+        parent.mkdir(parents=True, exist_ok=True)
+    if not os.access(parent, os.W_OK):
+        raise ValueError(f"{parent}: directory is not writable")
+    tmp = parent / f".{out.name}.partial"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir()
+    return tmp
+
+
+def train_run(cfg: RunConfig, out: str | Path, progress: bool = True) -> dict[str, Any]:
+    """Train as `cfg` says and write config.json, metrics.csv, agent.pt, summary.json into `out`."""
+    from dronenav_mj import __version__
+    from dronenav_mj.agents.registry import make_agent
+
+    cfg.validate()
+    grid = load_map(cfg.map, cfg.start, cfg.goal)
+    env = env_from_config(cfg)
+    spec = EnvSpec.of_env(env)
+    agent = make_agent(cfg.algo, spec, cfg.agent, seed=cfg.seed)
+    out = Path(out)
+    tmp = prepare_out_dir(out)
+    try:
+        config = cfg.to_dict()
+        config["agent_config"] = asdict(agent.config)
+        config["map_text"] = grid.to_text()
+        config["version"] = __version__
+        write_json(tmp / "config.json", config)
+        t0 = time.perf_counter()
+        rows = fit(agent, env, cfg.episodes, cfg.seed, progress=progress)
+        wall = time.perf_counter() - t0
+        atomic_write_bytes(tmp / "metrics.csv", metrics_csv(rows).encode())
+        save_checkpoint(tmp / "agent.pt", agent.state_dict())
+        summary = training_summary(rows, wall)
+        write_json(tmp / "summary.json", summary)
+        if out.is_dir():
+            out.rmdir()
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    finally:
+        env.close()
+    return summary
+
+
+def training_summary(
+    rows: list[dict[str, Any]], wall_s: float, window: int = 100
+) -> dict[str, Any]:
+    """Headline numbers of a training run (totals and last-window rates)."""
+    last = rows[-window:]
+    return {
+        "episodes": len(rows),
+        "env_steps": rows[-1]["env_steps"] if rows else 0,
+        "wall_s": round(wall_s, 3),
+        "steps_per_s": (rows[-1]["env_steps"] / wall_s) if rows and wall_s > 0 else None,
+        "final_window": len(last),
+        "final_mean_return": float(np.mean([r["return"] for r in last])) if last else None,
+        "final_success_rate": float(np.mean([r["success"] for r in last])) if last else None,
+        "final_collision_rate": float(np.mean([r["collision"] for r in last])) if last else None,
+        "total_collisions": int(sum(r["collision"] for r in rows)),
+        "total_successes": int(sum(r["success"] for r in rows)),
+    }
+
+
+def load_run_config(run_dir: str | Path) -> RunConfig:
+    """The RunConfig of a finished run directory (clear error when it is missing or broken)."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ValueError(f"{run_dir}: run directory not found")
+    path = run_dir / "config.json"
+    if not path.is_file():
+        raise ValueError(f"{path}: missing (not a training run directory)")
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path}: expected a JSON object")
+    if "map_text" in data:
+        from dronenav_mj.maps import parse_text
+
+        data = dict(data)
+        grid = parse_text(data["map_text"], str(path), str(data.get("map", "")))
+        data["map"] = grid
+    try:
+        return RunConfig.from_dict(data)
+    except TypeError as exc:
+        raise ValueError(f"{path}: {exc}") from None
