@@ -46,6 +46,19 @@ def _seed(text: str) -> int:
     return value
 
 
+def _size(text: str) -> tuple[int, int]:
+    parts = text.lower().split("x")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        w, h = int(parts[0]), int(parts[1])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WxH, got {text!r}") from None
+    if not (16 <= w <= 4096 and 16 <= h <= 4096):
+        raise argparse.ArgumentTypeError(f"size {text!r} out of range (16..4096 per side)")
+    return w, h
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse tree of every subcommand."""
     parser = argparse.ArgumentParser(
@@ -84,6 +97,25 @@ def build_parser() -> argparse.ArgumentParser:
         "--json", type=Path, default=None, help="output file (default RUN_DIR/eval.json)"
     )
 
+    p = sub.add_parser("video", help="record a video of a policy flying a map")
+    p.add_argument("run_dir", type=Path, nargs="?", default=None, help="a trained run directory")
+    p.add_argument("--policy", choices=["astar", "random"], default=None)
+    p.add_argument("--world", choices=["grid", "physics"], default=None)
+    p.add_argument("--map", default=None)
+    p.add_argument("--start", type=_cell, default=None)
+    p.add_argument("--goal", type=_cell, default=None)
+    p.add_argument("--out", type=Path, required=True, help="FILE.mp4 or FILE.gif")
+    p.add_argument("--camera", choices=["overview", "chase", "top"], default="overview")
+    p.add_argument("--size", type=_size, default=(640, 480), help="WxH")
+    p.add_argument("--episodes", type=_positive_int, default=1)
+    p.add_argument("--seed", type=_seed, default=0)
+    p.add_argument("--fps", type=_positive_int, default=30)
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("plot", help="draw the paper's figures from run directories")
+    p.add_argument("run_dirs", type=Path, nargs="+")
+    p.add_argument("--out", type=Path, required=True, help="output directory for PNGs")
+
     p = sub.add_parser("maps", help="list or show maps")
     msub = p.add_subparsers(dest="maps_command", required=True)
     msub.add_parser("list", help="list the built-in maps")
@@ -100,7 +132,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        handler = {"train": cmd_train, "eval": cmd_eval, "maps": cmd_maps}[args.command]
+        handler = {
+            "train": cmd_train,
+            "eval": cmd_eval,
+            "video": cmd_video,
+            "plot": cmd_plot,
+            "maps": cmd_maps,
+        }[args.command]
         return handler(args)
     except (UserError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
         message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
@@ -235,6 +273,45 @@ def cmd_eval(args: argparse.Namespace) -> int:
         value = result[key]
         print(f"{key:<16} {value:.3f}" if isinstance(value, float) else f"{key:<16} {value}")
     print(f"-> {out}")
+    return 0
+
+
+def cmd_video(args: argparse.Namespace) -> int:
+    """`video`: an MP4 or GIF of a trained run, the A* oracle or a random policy."""
+    from dronenav_mj.render import make_video
+
+    if (args.run_dir is None) == (args.policy is None):
+        raise UserError("give either a RUN_DIR or --policy astar|random")
+    if args.out.suffix.lower() not in (".mp4", ".gif"):
+        raise UserError(f"{args.out}: output must end in .mp4 or .gif")
+    if args.out.is_dir():
+        raise UserError(f"{args.out}: is a directory")
+    result = make_video(
+        out=args.out,
+        run_dir=args.run_dir,
+        policy=args.policy,
+        world=args.world,
+        map_spec=args.map,
+        start=args.start,
+        goal=args.goal,
+        camera=args.camera,
+        size=args.size,
+        episodes=args.episodes,
+        seed=args.seed,
+        fps=args.fps,
+        progress=not args.no_progress,
+    )
+    print(f"wrote {result['frames']} frames ({', '.join(result['outcomes'])}) -> {args.out}")
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """`plot`: the paper's figures as PNGs."""
+    from dronenav_mj.plots import make_plots
+
+    written = make_plots(args.run_dirs, args.out)
+    for path in written:
+        print(path)
     return 0
 
 
