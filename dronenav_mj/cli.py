@@ -116,6 +116,26 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dirs", type=Path, nargs="+")
     p.add_argument("--out", type=Path, required=True, help="output directory for PNGs")
 
+    p = sub.add_parser("reproduce", help="the paper's comparison, the ablations and a report")
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--quick", dest="profile", action="store_const", const="quick")
+    group.add_argument("--full", dest="profile", action="store_const", const="full")
+    group.add_argument("--profile", dest="profile", choices=["tiny", "quick", "full"])
+    p.add_argument("--workers", type=_positive_int, default=1)
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address (ray backend)")
+    p.add_argument("--no-video", action="store_true")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--no-progress", action="store_true")
+
+    p = sub.add_parser("sweep", help="run every combination of a sweep TOML file")
+    p.add_argument("file", type=Path)
+    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("--address", default=None, help="Ray cluster address, e.g. 127.0.0.1:6379")
+    p.add_argument("--workers", type=_positive_int, default=1)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--no-progress", action="store_true")
+
     p = sub.add_parser("maps", help="list or show maps")
     msub = p.add_subparsers(dest="maps_command", required=True)
     msub.add_parser("list", help="list the built-in maps")
@@ -137,6 +157,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             "eval": cmd_eval,
             "video": cmd_video,
             "plot": cmd_plot,
+            "reproduce": cmd_reproduce,
+            "sweep": cmd_sweep,
             "maps": cmd_maps,
         }[args.command]
         return handler(args)
@@ -313,6 +335,37 @@ def cmd_plot(args: argparse.Namespace) -> int:
     for path in written:
         print(path)
     return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """`reproduce`: run or resume the whole experiment and write the report."""
+    from dronenav_mj.experiments.reproduce import reproduce
+
+    payload = reproduce(
+        args.profile or "quick",
+        args.out,
+        workers=args.workers,
+        backend=args.backend,
+        address=args.address,
+        progress=not args.no_progress,
+        video=not args.no_video,
+    )
+    print((args.out / "report.md").read_text())
+    if payload["errors"]:
+        print(f"{len(payload['errors'])} trial(s) failed; see the report", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """`sweep`: every trial of a sweep file, locally or on Ray."""
+    from dronenav_mj.experiments.sweep import run_sweep
+
+    payload = run_sweep(
+        args.file, args.out, args.backend, args.workers, args.address, not args.no_progress
+    )
+    print((args.out / "sweep.md").read_text())
+    return 1 if payload["errors"] else 0
 
 
 def cmd_maps(args: argparse.Namespace) -> int:

@@ -140,3 +140,23 @@ def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
         out["min_clearance"] = float(min(r["min_clearance"] for r in results))
     out["rollouts"] = results
     return out
+
+
+def heldout_pairs(
+    grid: Any, count: int = 20, seed: int = 12345, min_length: int = 4
+) -> list[tuple[Cell, Cell]]:
+    """A fixed set of start/goal pairs of a map, never the map's own, for generalization tests."""
+    cells = sorted(grid.reachable_from(grid.start))
+    rng = np.random.default_rng(seed)
+    pairs: list[tuple[Cell, Cell]] = []
+    for _ in range(100 * count):
+        i, j = rng.choice(len(cells), size=2, replace=False)
+        pair = (cells[int(i)], cells[int(j)])
+        if pair == (grid.start, grid.goal) or pair in pairs:
+            continue
+        if optimal_length(grid, *pair) < min_length:
+            continue
+        pairs.append(pair)
+        if len(pairs) == count:
+            break
+    return pairs

@@ -367,10 +367,19 @@ PAPER10 = """\
 S.........
 """
 
-BUILTIN_TEXT = {"paper10": PAPER10}
+PHYSICS5 = """\
+....G
+.#.#.
+.#...
+...#.
+S....
+"""
+
+BUILTIN_TEXT = {"paper10": PAPER10, "physics5": PHYSICS5}
 BUILTIN_DESCRIPTIONS = {
     "paper10": "10x10, 18 pillars, start (0,0), goal (9,9); A* 22 moves (Manhattan 18), two dead ends",
     "open10": "10x10 without obstacles, start (0,0), goal (9,9)",
+    "physics5": "5x5, 4 pillars, start (0,0), goal (4,4): small enough to train in physics",
     "random:N:DENSITY:SEED": "N x N with about DENSITY of the cells blocked, solvable, seeded",
 }
 

@@ -63,6 +63,8 @@ class RunConfig:
     agent: dict[str, Any] = field(default_factory=dict)
     reward: dict[str, Any] = field(default_factory=dict)
     env: dict[str, Any] = field(default_factory=dict)
+    exclude_pairs: list[list[list[int]]] | None = None
+    """Start/goal pairs never sampled in training (held out for generalization tests)."""
 
     def validate(self) -> None:
         """ValueError naming the first bad field."""
@@ -188,6 +190,7 @@ def env_from_config(cfg: RunConfig, world: str | None = None, **overrides: Any) 
         start_goal=cfg.start_goal,
         start=cfg.start,
         goal=cfg.goal,
+        exclude_pairs=cfg.exclude_pairs,
     )
     kwargs.update(overrides)
     map_spec = kwargs.pop("map", cfg.map)
@@ -324,7 +327,12 @@ def prepare_out_dir(out: str | Path) -> Path:
     return tmp
 
 
-def train_run(cfg: RunConfig, out: str | Path, progress: bool = True) -> dict[str, Any]:
+def train_run(
+    cfg: RunConfig,
+    out: str | Path,
+    progress: bool = True,
+    on_episode: Callable[[dict[str, Any], Agent], None] | None = None,
+) -> dict[str, Any]:
     """Train as `cfg` says and write config.json, metrics.csv, agent.pt, summary.json into `out`."""
     from dronenav_mj import __version__
     from dronenav_mj.agents.registry import make_agent
@@ -343,7 +351,8 @@ def train_run(cfg: RunConfig, out: str | Path, progress: bool = True) -> dict[st
         config["version"] = __version__
         write_json(tmp / "config.json", config)
         t0 = time.perf_counter()
-        rows = fit(agent, env, cfg.episodes, cfg.seed, progress=progress)
+        hook = (lambda row: on_episode(row, agent)) if on_episode else None
+        rows = fit(agent, env, cfg.episodes, cfg.seed, on_episode=hook, progress=progress)
         wall = time.perf_counter() - t0
         atomic_write_bytes(tmp / "metrics.csv", metrics_csv(rows).encode())
         save_checkpoint(tmp / "agent.pt", agent.state_dict())
@@ -370,6 +379,10 @@ def training_summary(
         "env_steps": rows[-1]["env_steps"] if rows else 0,
         "wall_s": round(wall_s, 3),
         "steps_per_s": (rows[-1]["env_steps"] / wall_s) if rows and wall_s > 0 else None,
+        "mean_return": float(np.mean([r["return"] for r in rows])) if rows else None,
+        "return_std": float(np.std([r["return"] for r in rows])) if rows else None,
+        "success_rate": float(np.mean([r["success"] for r in rows])) if rows else None,
+        "collision_rate": float(np.mean([r["collision"] for r in rows])) if rows else None,
         "final_window": len(last),
         "final_mean_return": float(np.mean([r["return"] for r in last])) if last else None,
         "final_success_rate": float(np.mean([r["success"] for r in last])) if last else None,

@@ -1,0 +1,327 @@
+"""Aggregate trial results into tables and claims, and write report.md with figures and a video."""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dronenav_mj.experiments.claims import CLAIMS, FAILED_PATH_RATIO, claim_scores, verdict
+from dronenav_mj.stats import describe
+
+
+def _ok(results: list[dict]) -> list[dict]:
+    return [r for r in results if "error" not in r]
+
+
+def _group(results: list[dict], group: str, *keys: str) -> dict[tuple, list[dict]]:
+    out: dict[tuple, list[dict]] = defaultdict(list)
+    for r in _ok(results):
+        tags = r.get("tags", {})
+        if tags.get("group") == group:
+            out[tuple(tags.get(k) for k in keys)].append(r)
+    return dict(sorted(out.items(), key=lambda kv: tuple(str(k) for k in kv[0])))
+
+
+def _eval(r: dict, name: str, key: str, default: float = math.nan) -> float:
+    value = (r.get("evals") or {}).get(name, {}).get(key)
+    return default if value is None else float(value)
+
+
+def _stat(values: list[float]) -> dict[str, float]:
+    clean = [v for v in values if v is not None and not math.isnan(v)]
+    if not clean:
+        return {
+            "n": 0,
+            "mean": math.nan,
+            "std": math.nan,
+            "iqm": math.nan,
+            "iqm_lo": math.nan,
+            "iqm_hi": math.nan,
+        }
+    return describe(clean, reps=1000)
+
+
+def _row(runs: list[dict], budget: int) -> dict[str, Any]:
+    scores = [claim_scores(r, budget) for r in runs]
+    return {
+        "runs": len(runs),
+        "greedy_success": _stat([_eval(r, "train_pair", "success_rate") for r in runs]),
+        "path_ratio": _stat([s["path_ratio"] for s in scores]),
+        "episodes_to_solve": _stat([s["episodes_to_solve"] for s in scores]),
+        "train_return": _stat([s["mean_return"] for s in scores]),
+        "train_return_std": _stat([s["return_std"] for s in scores]),
+        "train_collision_rate": _stat([s["collision_rate"] for s in scores]),
+        "heldout_success": _stat([_eval(r, "heldout", "success_rate") for r in runs]),
+        "physics_success": _stat([_eval(r, "physics", "success_rate") for r in runs]),
+        "physics_wind_success": _stat([_eval(r, "physics_wind", "success_rate") for r in runs]),
+        "physics_min_clearance": _stat([_eval(r, "physics", "min_clearance") for r in runs]),
+        "physics_flight_time": _stat([_eval(r, "physics", "mean_flight_time") for r in runs]),
+    }
+
+
+def aggregate(results: list[dict], profile: Any) -> dict[str, Any]:
+    """Tables (per group, algorithm, observation), claims with verdicts, and the failed trials."""
+    budget = profile.episodes
+    main = {
+        f"{a}|{o}": _row(rs, budget)
+        for (a, o), rs in _group(results, "main", "algo", "obs").items()
+    }
+    fair = {
+        f"{a}|{o}": _row(rs, budget)
+        for (a, o), rs in _group(results, "fair", "algo", "obs").items()
+    }
+    rand = {
+        f"{a}|{o}": _row(rs, budget)
+        for (a, o), rs in _group(results, "random", "algo", "obs").items()
+    }
+    phys = {
+        f"qlearning|{w}": _row(rs, profile.physics_episodes)
+        for (w,), rs in _group(results, "physics", "trained_in").items()
+    }
+    family = {
+        f"{a}|{o}": _row(rs, budget)
+        for (a, o), rs in _group(results, "family", "algo", "obs").items()
+    }
+    claims: dict[str, Any] = {}
+    groups = _group(results, "main", "algo", "obs")
+    for obs in ("paper", "relative"):
+        dqn = [claim_scores(r, budget) for r in groups.get(("dqn", obs), [])]
+        ql = [claim_scores(r, budget) for r in groups.get(("qlearning", obs), [])]
+        fair_groups = _group(results, "fair", "algo", "obs")
+        per_obs = {}
+        for claim in CLAIMS:
+            x = [s[claim.metric] for s in dqn]
+            y = [s[claim.metric] for s in ql]
+            if claim.key == "generalization":
+                x = [
+                    _eval(r, "heldout", "success_rate") for r in fair_groups.get(("dqn", obs), [])
+                ] or x
+                y = [
+                    _eval(r, "heldout", "success_rate")
+                    for r in fair_groups.get(("qlearning", obs), [])
+                ] or y
+            x = [v for v in x if not math.isnan(v)]
+            y = [v for v in y if not math.isnan(v)]
+            per_obs[claim.key] = {
+                "claim": claim.text,
+                "metric": claim.metric,
+                **verdict(x, y, claim.higher_is_better),
+            }
+        claims[obs] = per_obs
+    errors = [{"name": r["name"], "error": r["error"]} for r in results if "error" in r]
+    return {
+        "tables": {
+            "main": main,
+            "fair": fair,
+            "random_maps": rand,
+            "physics": phys,
+            "family": family,
+        },
+        "claims": claims,
+        "errors": errors,
+    }
+
+
+def _fmt(stat: dict[str, float], digits: int = 2) -> str:
+    if not stat or stat.get("n", 0) == 0:
+        return "–"
+    if stat["n"] == 1:
+        return f"{stat['mean']:.{digits}f}"
+    return f"{stat['mean']:.{digits}f} ± {stat['std']:.{digits}f}"
+
+
+def _fmt_iqm(stat: dict[str, float], digits: int = 2) -> str:
+    if not stat or stat.get("n", 0) == 0:
+        return "–"
+    return f"{stat['iqm']:.{digits}f} [{stat['iqm_lo']:.{digits}f}, {stat['iqm_hi']:.{digits}f}]"
+
+
+def _table(rows: dict[str, dict], columns: list[tuple[str, str, str]]) -> list[str]:
+    head = "| algorithm | obs | runs | " + " | ".join(c[0] for c in columns) + " |"
+    sep = "|" + "---|" * (3 + len(columns))
+    lines = [head, sep]
+    for key, row in rows.items():
+        algo, obs = key.split("|")
+        cells = []
+        for _, metric, kind in columns:
+            stat = row[metric]
+            cells.append(_fmt_iqm(stat) if kind == "iqm" else _fmt(stat))
+        lines.append(f"| {algo} | {obs} | {row['runs']} | " + " | ".join(cells) + " |")
+    return lines
+
+
+MAIN_COLUMNS = [
+    ("greedy success", "greedy_success", "mean"),
+    ("path / A* (IQM, 95% CI)", "path_ratio", "iqm"),
+    ("episodes to solve (IQM, 95% CI)", "episodes_to_solve", "iqm"),
+    ("train return", "train_return", "mean"),
+    ("train collision rate", "train_collision_rate", "mean"),
+    ("held-out success", "heldout_success", "mean"),
+    ("physics success", "physics_success", "mean"),
+    ("physics + wind success", "physics_wind_success", "mean"),
+]
+
+
+def write_report(
+    out: Path, payload: dict[str, Any], timing: dict[str, Any], video: bool = True
+) -> None:
+    """report.md (tables, claims, figures, video) readable on its own."""
+    from dronenav_mj.agents.base import atomic_write_bytes
+
+    profile = payload["profile"]
+    tables = payload["tables"]
+    lines = [
+        f"# dronenav-mj reproduction ({profile['name']})",
+        "",
+        f"{profile['seeds']} seeds, {profile['episodes']} training episodes per run on `paper10` "
+        f"(10×10, A* optimum 22 moves), greedy evaluation every {profile['eval_every']} episodes. "
+        f"Wall time {timing['wall_s']:.0f} s with {timing['workers']} worker(s) ({timing['backend']}).",
+        "Values are mean ± std over seeds; IQM columns give the interquartile mean and its 95% "
+        "stratified-bootstrap CI. A run whose greedy policy never stays solved counts as "
+        f"budget + 1 episodes to solve; a failed greedy path counts as {FAILED_PATH_RATIO:g}× the optimum.",
+        "",
+        "## Head to head on paper10 (equal map, rewards, observation, budget, seeds)",
+        "",
+        *_table(tables["main"], MAIN_COLUMNS),
+        "",
+        "## The paper's claims",
+        "",
+        "Verdict from P(DQN better than Q-learning) over seed pairs with its 95% bootstrap CI: "
+        "*holds* when the CI lies above ½, *does not hold* when its upper end is at or below ½, "
+        "*inconclusive* otherwise. Generalization uses the fair protocol (trained on random pairs, "
+        "evaluated on held-out pairs).",
+        "",
+        "| claim | obs | DQN | Q-learning | P(DQN better) [95% CI] | verdict |",
+        "|---|---|---|---|---|---|",
+    ]
+    for obs, per in payload["claims"].items():
+        for c in per.values():
+            if c.get("p_better") is None:
+                lines.append(f"| {c['claim']} | {obs} | – | – | – | {c['verdict']} |")
+                continue
+            lo, hi = c["p_better_ci"]
+            lines.append(
+                f"| {c['claim']} | {obs} | {c['x_mean']:.3g} | {c['y_mean']:.3g} | "
+                f"{c['p_better']:.2f} [{lo:.2f}, {hi:.2f}] | **{c['verdict']}** |"
+            )
+    lines += [
+        "",
+        "## Generalization to unseen start/goal pairs",
+        "",
+        "Literal (the paper's): trained on the fixed pair, evaluated on held-out pairs. "
+        "Fair: trained with random pairs except the held-out ones, evaluated on them.",
+        "",
+        "| algorithm | obs | literal held-out success | fair held-out success |",
+        "|---|---|---|---|",
+    ]
+    for key, row in tables["main"].items():
+        algo, obs = key.split("|")
+        fair = tables["fair"].get(key, {})
+        lines.append(
+            f"| {algo} | {obs} | {_fmt(row['heldout_success'])} | {_fmt(fair.get('heldout_success', {}))} |"
+        )
+    lines += [
+        "",
+        "## Physics vs grid",
+        "",
+        "Grid-trained policies flown by the MuJoCo quadrotor (table above: physics columns), and "
+        "Q-learning on the small `physics5` map trained in each world, evaluated in physics:",
+        "",
+        *_table(
+            tables["physics"],
+            [
+                ("greedy success (own world)", "greedy_success", "mean"),
+                ("physics success", "physics_success", "mean"),
+                ("physics + wind success", "physics_wind_success", "mean"),
+                ("min clearance (m)", "physics_min_clearance", "mean"),
+                ("flight time (s)", "physics_flight_time", "mean"),
+            ],
+        ),
+        "",
+        "(The algorithm column reads `qlearning | <world it was trained in>`.)",
+        "",
+        "## Random maps",
+        "",
+        *_table(tables["random_maps"], MAIN_COLUMNS[:5]),
+    ]
+    if tables["family"]:
+        lines += [
+            "",
+            "## The agent family (relative observation)",
+            "",
+            *_table(tables["family"], MAIN_COLUMNS[:6]),
+        ]
+    if payload["errors"]:
+        lines += ["", "## Failed trials", ""]
+        lines += [f"- `{e['name']}`: {e['error']}" for e in payload["errors"]]
+    lines += _figures_and_video(out, payload, video)
+    lines += ["", "## Versions", ""]
+    lines += [f"- {k}: {v}" for k, v in payload["versions"].items()]
+    atomic_write_bytes(out / "report.md", ("\n".join(lines) + "\n").encode())
+
+
+def _figures_and_video(out: Path, payload: dict[str, Any], video: bool) -> list[str]:
+    runs = out / "runs"
+    lines = ["", "## Figures", ""]
+    picks = []
+    for algo in ("qlearning", "dqn"):
+        for t in payload["trials"]:
+            tags = t.get("tags", {})
+            if "error" not in t and tags.get("group") == "main" and tags.get("algo") == algo:
+                if tags.get("obs") == "relative":
+                    picks.append(runs / t["name"])
+    try:
+        from dronenav_mj.plots import make_plots
+
+        written = make_plots(picks, out / "figures") if picks else []
+        lines += [f"![{p.stem}](figures/{p.name})" for p in written]
+    except Exception as exc:  # figures are an extra: the numbers above stand without them
+        lines.append(f"(figures could not be drawn: {type(exc).__name__}: {exc})")
+    if video:
+        best = _best_dqn(payload)
+        if best is not None:
+            try:
+                from dronenav_mj.render import make_video
+
+                target = out / "dqn_paper10_physics.mp4"
+                if not target.exists():
+                    make_video(
+                        out=target,
+                        run_dir=runs / best,
+                        policy=None,
+                        world="physics",
+                        map_spec=None,
+                        start=None,
+                        goal=None,
+                        camera="overview",
+                        size=(640, 480),
+                        episodes=1,
+                        seed=0,
+                        fps=30,
+                        progress=False,
+                    )
+                lines += [
+                    "",
+                    f"Video of the best DQN policy (`{best}`) flying paper10 in physics: "
+                    f"[dqn_paper10_physics.mp4](dqn_paper10_physics.mp4)",
+                ]
+            except Exception as exc:
+                lines.append(f"(video could not be recorded: {type(exc).__name__}: {exc})")
+    return lines
+
+
+def _best_dqn(payload: dict[str, Any]) -> str | None:
+    best, score = None, -np.inf
+    for t in payload["trials"]:
+        tags = t.get("tags", {})
+        if "error" in t or tags.get("group") != "main" or tags.get("algo") != "dqn":
+            continue
+        tp = t["evals"].get("train_pair", {})
+        value = tp.get("success_rate", 0.0) - 0.01 * (tp.get("path_ratio") or FAILED_PATH_RATIO)
+        if value > score:
+            best, score = t["name"], value
+    return best

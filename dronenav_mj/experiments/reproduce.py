@@ -1,0 +1,282 @@
+"""`dronenav-mj reproduce`: the paper's comparison on equal terms, the ablations, and the report."""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dronenav_mj.experiments.runner import EvalSpec, Trial, run_trials
+
+PHYSICS_MAP = "physics5"
+"""Small map for training in the physics world (flying costs ~1 s of simulated time a move)."""
+
+
+@dataclass
+class Profile:
+    """Budgets and seeds of one reproduction."""
+
+    name: str
+    seeds: int
+    episodes: int
+    eval_every: int
+    heldout: int
+    other_maps: tuple[str, ...]
+    random_maps: int
+    physics_episodes: int
+    wind: float
+    gust: float
+    family: bool = True
+    family_seeds: int | None = None
+    sb3: bool = True
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+PROFILES = {
+    "tiny": Profile(
+        "tiny", 2, 60, 20, 3, ("random:6:0.2:101",), 1, 10, 0.5, 0.2, False, None, False
+    ),
+    "quick": Profile(
+        "quick",
+        3,
+        1000,
+        50,
+        20,
+        ("random:10:0.2:101", "random:10:0.2:102"),
+        3,
+        150,
+        0.5,
+        0.3,
+        True,
+        2,
+    ),
+    "full": Profile(
+        "full",
+        10,
+        3000,
+        50,
+        40,
+        ("random:10:0.2:101", "random:10:0.2:102", "random:10:0.2:103"),
+        10,
+        600,
+        0.5,
+        0.3,
+        True,
+        None,
+    ),
+}
+
+GRID_ALGOS = ("qlearning", "dqn")
+FAMILY = (
+    ("double-dqn", {}),
+    ("dueling-dqn", {}),
+    ("dqn-per", {"per": "true"}),
+    ("dqn-nstep3", {"n_step": "3"}),
+    ("anidvn", {}),
+    ("ac", {}),
+    ("ac-ani", {}),
+    ("ac-dvn", {}),
+)
+
+
+def _pairs(pairs: list) -> list[list[list[int]]]:
+    return [[list(s), list(g)] for s, g in pairs]
+
+
+def build_trials(profile: Profile, map_name: str = "paper10") -> list[Trial]:
+    """Every trial of a reproduction, named for its directory."""
+    from dronenav_mj.agents.registry import REGISTRY
+    from dronenav_mj.evaluate import heldout_pairs
+    from dronenav_mj.maps import load_map
+
+    grid = load_map(map_name)
+    heldout = _pairs(heldout_pairs(grid, profile.heldout))
+    wind_env = {"wind": profile.wind, "gust": profile.gust}
+    common_evals = [
+        EvalSpec("train_pair"),
+        EvalSpec("heldout", pairs=heldout),
+        *[EvalSpec(f"map:{m}", map=m) for m in profile.other_maps],
+        EvalSpec("physics", world="physics"),
+        EvalSpec("physics_wind", world="physics", env=wind_env, episodes=3),
+    ]
+    trials: list[Trial] = []
+    seeds = range(profile.seeds)
+
+    def add(name: str, run: dict, evals: list, tags: dict, curve: list | None = None) -> None:
+        trials.append(Trial(name, run, evals, profile.eval_every, curve, tags))
+
+    for obs in ("paper", "relative"):
+        for algo in GRID_ALGOS:
+            for s in seeds:
+                run = dict(algo=algo, map=map_name, episodes=profile.episodes, seed=s, obs_mode=obs)
+                tags = dict(group="main", algo=algo, obs=obs, seed=s)
+                add(f"main-{algo}-{obs}-s{s}", run, common_evals, tags)
+        for algo in GRID_ALGOS:
+            for s in seeds:
+                run = dict(
+                    algo=algo,
+                    map=map_name,
+                    episodes=profile.episodes,
+                    seed=s,
+                    obs_mode=obs,
+                    start_goal="random",
+                    exclude_pairs=heldout + [[list(grid.start), list(grid.goal)]],
+                )
+                tags = dict(group="fair", algo=algo, obs=obs, seed=s)
+                add(
+                    f"fair-{algo}-{obs}-s{s}",
+                    run,
+                    [EvalSpec("heldout", pairs=heldout)],
+                    tags,
+                    heldout[:5],
+                )
+    if profile.sb3:
+        for s in seeds:
+            run = dict(
+                algo="sb3-dqn", map=map_name, episodes=profile.episodes, seed=s, obs_mode="relative"
+            )
+            tags = dict(group="main", algo="sb3-dqn", obs="relative", seed=s)
+            add(f"main-sb3-dqn-relative-s{s}", run, common_evals[:2], tags)
+    for m in range(profile.random_maps):
+        spec = f"random:10:0.2:{200 + m}"
+        for algo in GRID_ALGOS:
+            for obs in ("paper", "relative"):
+                run = dict(algo=algo, map=spec, episodes=profile.episodes, seed=m, obs_mode=obs)
+                tags = dict(group="random", algo=algo, obs=obs, seed=m, map=spec)
+                add(f"random{m}-{algo}-{obs}", run, [EvalSpec("train_pair")], tags)
+    for world in ("grid", "physics"):
+        for s in seeds:
+            run = dict(
+                algo="qlearning",
+                world=world,
+                map=PHYSICS_MAP,
+                episodes=profile.physics_episodes,
+                seed=s,
+                obs_mode="paper",
+            )
+            evals = [
+                EvalSpec("train_pair"),
+                EvalSpec("physics", world="physics"),
+                EvalSpec("physics_wind", world="physics", env=wind_env, episodes=3),
+            ]
+            tags = dict(group="physics", algo="qlearning", obs="paper", seed=s, trained_in=world)
+            add(f"phys-qlearning-{world}-s{s}", run, evals, tags)
+    if profile.family:
+        fam_seeds = range(profile.family_seeds or profile.seeds)
+        for label, overrides in FAMILY:
+            algo = label if label in REGISTRY else "dqn"
+            if label not in REGISTRY and not overrides:
+                continue
+            for s in fam_seeds:
+                run = dict(
+                    algo=algo,
+                    map=map_name,
+                    episodes=profile.episodes,
+                    seed=s,
+                    obs_mode="relative",
+                    agent=overrides,
+                )
+                tags = dict(group="family", algo=label, obs="relative", seed=s)
+                add(f"family-{label}-s{s}", run, common_evals[:2], tags)
+    return trials
+
+
+def reproduce(
+    profile_name: str,
+    out: str | Path,
+    workers: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+    video: bool = True,
+) -> dict[str, Any]:
+    """Run (or resume) a reproduction into `out`; write results.json, timing.json and report.md."""
+    from dronenav_mj.experiments.report import aggregate, write_report
+    from dronenav_mj.train import write_json
+
+    if profile_name not in PROFILES:
+        raise ValueError(f"unknown profile {profile_name!r} (choose from {', '.join(PROFILES)})")
+    profile = PROFILES[profile_name]
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out}: exists and is not a directory")
+    trials = build_trials(profile)
+    t0 = time.perf_counter()
+    results = run_trials(trials, out / "runs", backend, workers, address, progress)
+    wall = time.perf_counter() - t0
+    tables = aggregate(results, profile)
+    payload = {
+        "profile": asdict(profile),
+        "versions": versions(),
+        "trials": [_without_timing(r) for r in results],
+        **tables,
+    }
+    write_json(out / "results.json", payload)
+    timing = {
+        "wall_s": wall,
+        "workers": workers,
+        "backend": backend,
+        "trials": {r["name"]: _timing(r) for r in results},
+    }
+    write_json(out / "timing.json", timing)
+    write_report(out, payload, timing, video=video)
+    return payload
+
+
+TIMING_KEYS = ("wall_s", "steps_per_s", "trial_wall_s", "wall_to_solve", "evaluations", "traceback")
+
+
+def _without_timing(obj: Any) -> Any:
+    """A copy of a result without wall-clock figures (so results do not depend on the machine load)."""
+    if isinstance(obj, dict):
+        return {k: _without_timing(v) for k, v in obj.items() if k not in TIMING_KEYS}
+    if isinstance(obj, list):
+        return [_without_timing(v) for v in obj]
+    return obj
+
+
+def _timing(result: dict[str, Any]) -> dict[str, Any]:
+    summary = result.get("summary") or {}
+    curve = result.get("curve") or {}
+    return {
+        "trial_wall_s": result.get("trial_wall_s"),
+        "train_wall_s": summary.get("wall_s"),
+        "steps_per_s": summary.get("steps_per_s"),
+        "wall_to_solve": curve.get("wall_to_solve"),
+        "evaluations": curve.get("evaluations"),
+    }
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and the packages that produce the numbers."""
+    import gymnasium
+    import mujoco
+    import numpy
+    import torch
+
+    from dronenav_mj import __version__
+
+    out = {
+        "dronenav_mj": __version__,
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gymnasium.__version__,
+        "mujoco": mujoco.__version__,
+        "platform": platform.platform(),
+    }
+    try:
+        import stable_baselines3
+
+        out["stable_baselines3"] = stable_baselines3.__version__
+    except ImportError:
+        pass
+    return out
+
+
+def load_results(out: str | Path) -> dict[str, Any]:
+    """results.json of a finished reproduction."""
+    return json.loads((Path(out) / "results.json").read_text())

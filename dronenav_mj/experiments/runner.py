@@ -1,0 +1,291 @@
+"""Trials (train, then evaluate by the protocol) and the backends that run many: local pool or Ray."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+BACKENDS = ("local", "ray")
+
+
+@dataclass
+class EvalSpec:
+    """One greedy evaluation of a trained run: which world, map and start/goal pairs."""
+
+    name: str
+    world: str = "grid"
+    map: str | None = None
+    pairs: list[list[list[int]]] | None = None
+    episodes: int = 1
+    env: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+
+
+@dataclass
+class Trial:
+    """A training run and the evaluations that follow it; its name is its directory."""
+
+    name: str
+    run: dict[str, Any]
+    evals: list[EvalSpec] = field(default_factory=list)
+    eval_every: int = 0
+    curve_pairs: list[list[list[int]]] | None = None
+    tags: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dict."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Trial:
+        """Inverse of to_dict."""
+        d = dict(d)
+        d["evals"] = [EvalSpec(**e) for e in d.get("evals", [])]
+        return cls(**d)
+
+
+def _strip(result: dict[str, Any]) -> dict[str, Any]:
+    """Evaluation summary without the per-episode rollouts (kept: the first path)."""
+    out = {k: v for k, v in result.items() if k != "rollouts"}
+    rollouts = result.get("rollouts") or []
+    if rollouts:
+        out["first_path"] = rollouts[0]["cells"]
+    return out
+
+
+def learning_curve(evals: list[tuple[int, int, float, bool]]) -> dict[str, Any]:
+    """From periodic greedy evaluations (episode, env_steps, wall_s, success): when it was solved.
+
+    Solved = the first evaluation from which every later evaluation succeeds.
+    """
+    solved_at = None
+    for i in range(len(evals)):
+        if all(s for *_, s in evals[i:]):
+            solved_at = evals[i]
+            break
+    return {
+        "evaluations": [list(e) for e in evals],
+        "solved": solved_at is not None,
+        "episodes_to_solve": solved_at[0] if solved_at else None,
+        "steps_to_solve": solved_at[1] if solved_at else None,
+        "wall_to_solve": solved_at[2] if solved_at else None,
+    }
+
+
+def run_trial(trial_dict: dict[str, Any], out_dir: str) -> dict[str, Any]:
+    """Train and evaluate one trial into out_dir/<name>; returns its result (or its error)."""
+    import torch
+
+    torch.set_num_threads(1)
+    trial = Trial.from_dict(trial_dict)
+    root = Path(out_dir)
+    run_dir = root / trial.name
+    result_path = run_dir / "result.json"
+    if result_path.is_file():
+        return json.loads(result_path.read_text())
+    t0 = time.perf_counter()
+    try:
+        result = _train_and_evaluate(trial, run_dir)
+        result["trial_wall_s"] = time.perf_counter() - t0
+        from dronenav_mj.train import write_json
+
+        write_json(result_path, result)
+        return json.loads(result_path.read_text())
+    except Exception as exc:  # a failing trial is recorded and does not stop the others
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        return {
+            "name": trial.name,
+            "error": f"{type(exc).__name__}: {message}",
+            "traceback": traceback.format_exc(limit=8),
+            "tags": trial.tags,
+        }
+
+
+def _train_and_evaluate(trial: Trial, run_dir: Path) -> dict[str, Any]:
+    from dronenav_mj.train import RunConfig
+
+    if "invalid" in trial.run:
+        raise ValueError(trial.run["invalid"])
+    cfg = RunConfig.from_dict(trial.run)
+    cfg.validate()
+    if cfg.algo == "sb3-dqn":
+        from dronenav_mj.experiments.sb3_reference import train_sb3
+
+        policy_factory, summary, curve = train_sb3(
+            cfg, run_dir, trial.eval_every, trial.curve_pairs
+        )
+    else:
+        policy_factory, summary, curve = _train_ours(
+            cfg, run_dir, trial.eval_every, trial.curve_pairs
+        )
+    evals = {}
+    for spec in trial.evals:
+        evals[spec.name] = _strip(_evaluate(cfg, spec, policy_factory))
+    return {
+        "name": trial.name,
+        "tags": trial.tags,
+        "config": cfg.to_dict(),
+        "summary": summary,
+        "curve": curve,
+        "evals": evals,
+    }
+
+
+def _train_ours(
+    cfg: Any, run_dir: Path, eval_every: int, curve_pairs: list | None
+) -> tuple[Callable, dict, dict]:
+    """Train with train.train_run; greedy evaluation every `eval_every` episodes on a separate env."""
+    from dronenav_mj.agents.registry import load_agent
+    from dronenav_mj.evaluate import agent_policy, evaluate
+    from dronenav_mj.train import env_from_config, train_run
+
+    points: list[tuple[int, int, float, bool]] = []
+    eval_env = env_from_config(cfg, start_goal="fixed") if eval_every else None
+    pairs = [(tuple(s), tuple(g)) for s, g in curve_pairs] if curve_pairs else None
+
+    def on_episode(row: dict[str, Any], agent: Any) -> None:
+        if row["episode"] % eval_every == 0:
+            res = evaluate(eval_env, agent_policy(agent), len(pairs) if pairs else 1, 0, pairs)
+            points.append(
+                (row["episode"], row["env_steps"], row["wall_s"], res["success_rate"] == 1.0)
+            )
+
+    if run_dir.exists() and not (run_dir / "agent.pt").is_file():
+        shutil.rmtree(run_dir)
+    if not run_dir.exists():
+        summary = train_run(
+            cfg, run_dir, progress=False, on_episode=on_episode if eval_every else None
+        )
+        curve = learning_curve(points)
+        from dronenav_mj.train import write_json
+
+        write_json(run_dir / "curve.json", curve)
+    else:  # training finished earlier, evaluation did not
+        summary = json.loads((run_dir / "summary.json").read_text())
+        curve_path = run_dir / "curve.json"
+        curve = json.loads(curve_path.read_text()) if curve_path.is_file() else learning_curve([])
+    if eval_env is not None:
+        eval_env.close()
+    agent = load_agent(run_dir / "agent.pt")
+    return (lambda env: agent_policy(agent)), summary, curve
+
+
+def _evaluate(cfg: Any, spec: EvalSpec, policy_factory: Callable) -> dict[str, Any]:
+    from dronenav_mj.evaluate import evaluate
+    from dronenav_mj.train import env_from_config
+
+    overrides: dict[str, Any] = {"start_goal": "fixed"}
+    if spec.map is not None:
+        overrides.update(map=spec.map, start=None, goal=None)
+    saved_env = cfg.env
+    cfg.env = {**cfg.env, **spec.env}
+    try:
+        env = env_from_config(cfg, world=spec.world, **overrides)
+    finally:
+        cfg.env = saved_env
+    pairs = [(tuple(s), tuple(g)) for s, g in spec.pairs] if spec.pairs else None
+    episodes = max(spec.episodes, len(pairs) if pairs else 1)
+    try:
+        return evaluate(env, policy_factory(env), episodes, spec.seed, pairs)
+    finally:
+        env.close()
+
+
+def run_trials(
+    trials: Sequence[Trial],
+    out_dir: str | Path,
+    backend: str = "local",
+    workers: int = 1,
+    address: str | None = None,
+    progress: bool = True,
+) -> list[dict[str, Any]]:
+    """Run every trial (skipping completed ones); results in the order of `trials`."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r} (choose from local, ray)")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    names = [t.name for t in trials]
+    if len(set(names)) != len(names):
+        raise ValueError("trial names must be unique")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dicts = [t.to_dict() for t in trials]
+    if backend == "ray":
+        return _run_ray(dicts, str(out_dir), address, progress)
+    return _run_local(dicts, str(out_dir), workers, progress)
+
+
+def _run_local(dicts: list[dict], out_dir: str, workers: int, progress: bool) -> list[dict]:
+    from tqdm import tqdm
+
+    results: list[dict | None] = [None] * len(dicts)
+    bar = tqdm(total=len(dicts), disable=not progress, desc="trials", unit="trial")
+    if workers == 1:
+        for i, d in enumerate(dicts):
+            results[i] = run_trial(d, out_dir)
+            bar.update(1)
+    else:
+        import multiprocessing as mp
+
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            pending = {pool.submit(run_trial, d, out_dir): i for i, d in enumerate(dicts)}
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    i = pending.pop(fut)
+                    results[i] = fut.result()
+                    bar.update(1)
+    bar.close()
+    return [r for r in results if r is not None]
+
+
+def _run_ray(dicts: list[dict], out_dir: str, address: str | None, progress: bool) -> list[dict]:
+    try:
+        import ray
+    except ImportError:
+        raise ValueError("the ray backend needs Ray: pip install 'dronenav-mj[ray]'") from None
+    from tqdm import tqdm
+
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"log_to_driver": False, "include_dashboard": False}
+        if address:
+            kwargs["address"] = address
+        else:
+            kwargs["num_cpus"] = os.cpu_count() or 1
+        ray.init(**kwargs)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1)(run_trial)
+        refs = [remote.remote(d, out_dir) for d in dicts]
+        index = {ref: i for i, ref in enumerate(refs)}
+        results: list[dict | None] = [None] * len(dicts)
+        bar = tqdm(total=len(refs), disable=not progress, desc="trials (ray)", unit="trial")
+        remaining = list(refs)
+        while remaining:
+            done, remaining = ray.wait(remaining, num_returns=1)
+            for ref in done:
+                results[index[ref]] = ray.get(ref)
+                bar.update(1)
+        bar.close()
+        return [r for r in results if r is not None]
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def finite(value: Any) -> float | None:
+    """A float, or None for missing/NaN values."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
