@@ -9,6 +9,10 @@ QUAD_ID = "DroneNav/Quad-v0"
 def register_envs() -> None:
     """Register both worlds once (the time limit is the env's own 4·N² default)."""
     if GRID_ID not in gym.registry:
-        gym.register(id=GRID_ID, entry_point="dronenav_mj.envs.grid:GridNavEnv")
+        gym.register(
+            id=GRID_ID,
+            entry_point="dronenav_mj.envs.grid:GridNavEnv",
+            vector_entry_point="dronenav_mj.envs.grid_vector:GridNavVectorEnv",
+        )
     if QUAD_ID not in gym.registry:
         gym.register(id=QUAD_ID, entry_point="dronenav_mj.envs.physics:QuadNavEnv")

@@ -77,14 +77,13 @@ def probability_of_improvement_ci(
 ) -> tuple[float, float, float]:
     """Probability of improvement with a stratified-bootstrap percentile CI (both sides resampled)."""
     xa, ya = _as_2d(x), _as_2d(y)
+    if xa.shape[1] != ya.shape[1]:
+        raise ValueError(f"x has {xa.shape[1]} tasks, y has {ya.shape[1]}")
     rng = np.random.default_rng(seed)
-    stats = np.empty(reps)
-    for r in range(reps):
-        xi = rng.integers(0, xa.shape[0], size=xa.shape)
-        yi = rng.integers(0, ya.shape[0], size=ya.shape)
-        stats[r] = probability_of_improvement(
-            np.take_along_axis(xa, xi, 0), np.take_along_axis(ya, yi, 0)
-        )
+    xs = np.take_along_axis(xa[None], rng.integers(0, xa.shape[0], size=(reps, *xa.shape)), 1)
+    ys = np.take_along_axis(ya[None], rng.integers(0, ya.shape[0], size=(reps, *ya.shape)), 1)
+    diff = xs[:, :, None, :] - ys[:, None, :, :]  # [reps, runs_x, runs_y, tasks]
+    stats = ((diff > 0).mean(axis=(1, 2)) + 0.5 * (diff == 0).mean(axis=(1, 2))).mean(axis=1)
     lo, hi = np.quantile(stats, [(1 - confidence) / 2, 1 - (1 - confidence) / 2])
     return probability_of_improvement(xa, ya), float(lo), float(hi)
 

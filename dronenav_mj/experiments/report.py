@@ -177,14 +177,14 @@ def write_report(
     lines = [
         f"# dronenav-mj reproduction ({profile['name']})",
         "",
-        f"{profile['seeds']} seeds, {profile['episodes']} training episodes per run on `paper10` "
-        f"(10×10, A* optimum 22 moves), greedy evaluation every {profile['eval_every']} episodes. "
+        f"{profile['seeds']} seeds, {profile['episodes']} training episodes per run on "
+        f"`{profile['map']}`, greedy evaluation every {profile['eval_every']} episodes. "
         f"Wall time {timing['wall_s']:.0f} s with {timing['workers']} worker(s) ({timing['backend']}).",
         "Values are mean ± std over seeds; IQM columns give the interquartile mean and its 95% "
         "stratified-bootstrap CI. A run whose greedy policy never stays solved counts as "
         f"budget + 1 episodes to solve; a failed greedy path counts as {FAILED_PATH_RATIO:g}× the optimum.",
         "",
-        "## Head to head on paper10 (equal map, rewards, observation, budget, seeds)",
+        f"## Head to head on {profile['map']} (equal map, rewards, observation, budget, seeds)",
         "",
         *_table(tables["main"], MAIN_COLUMNS),
         "",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import platform
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -32,7 +32,9 @@ class Profile:
     family: bool = True
     family_seeds: int | None = None
     sb3: bool = True
-    extra: dict[str, Any] = field(default_factory=dict)
+    map: str = "paper10"
+    physics_eval_steps: int = 0
+    """Time limit of physics evaluations (0: the env's 4·N² default)."""
 
 
 PROFILES = {
@@ -86,20 +88,22 @@ def _pairs(pairs: list) -> list[list[list[int]]]:
     return [[list(s), list(g)] for s, g in pairs]
 
 
-def build_trials(profile: Profile, map_name: str = "paper10") -> list[Trial]:
+def build_trials(profile: Profile) -> list[Trial]:
     """Every trial of a reproduction, named for its directory."""
     from dronenav_mj.agents.registry import REGISTRY
     from dronenav_mj.evaluate import heldout_pairs
     from dronenav_mj.maps import load_map
 
+    map_name = profile.map
     grid = load_map(map_name)
     heldout = _pairs(heldout_pairs(grid, profile.heldout))
-    wind_env = {"wind": profile.wind, "gust": profile.gust}
+    limit = {"max_episode_steps": profile.physics_eval_steps} if profile.physics_eval_steps else {}
+    wind_env = {"wind": profile.wind, "gust": profile.gust, **limit}
     common_evals = [
         EvalSpec("train_pair"),
         EvalSpec("heldout", pairs=heldout),
         *[EvalSpec(f"map:{m}", map=m) for m in profile.other_maps],
-        EvalSpec("physics", world="physics"),
+        EvalSpec("physics", world="physics", env=limit),
         EvalSpec("physics_wind", world="physics", env=wind_env, episodes=3),
     ]
     trials: list[Trial] = []
@@ -141,7 +145,7 @@ def build_trials(profile: Profile, map_name: str = "paper10") -> list[Trial]:
             tags = dict(group="main", algo="sb3-dqn", obs="relative", seed=s)
             add(f"main-sb3-dqn-relative-s{s}", run, common_evals[:2], tags)
     for m in range(profile.random_maps):
-        spec = f"random:10:0.2:{200 + m}"
+        spec = f"random:{grid.size}:0.2:{200 + m}"
         for algo in GRID_ALGOS:
             for obs in ("paper", "relative"):
                 run = dict(algo=algo, map=spec, episodes=profile.episodes, seed=m, obs_mode=obs)
@@ -159,7 +163,7 @@ def build_trials(profile: Profile, map_name: str = "paper10") -> list[Trial]:
             )
             evals = [
                 EvalSpec("train_pair"),
-                EvalSpec("physics", world="physics"),
+                EvalSpec("physics", world="physics", env=limit),
                 EvalSpec("physics_wind", world="physics", env=wind_env, episodes=3),
             ]
             tags = dict(group="physics", algo="qlearning", obs="paper", seed=s, trained_in=world)
@@ -185,7 +189,7 @@ def build_trials(profile: Profile, map_name: str = "paper10") -> list[Trial]:
 
 
 def reproduce(
-    profile_name: str,
+    profile_name: str | Profile,
     out: str | Path,
     workers: int = 1,
     backend: str = "local",
@@ -197,9 +201,12 @@ def reproduce(
     from dronenav_mj.experiments.report import aggregate, write_report
     from dronenav_mj.train import write_json
 
-    if profile_name not in PROFILES:
+    if isinstance(profile_name, Profile):
+        profile = profile_name
+    elif profile_name in PROFILES:
+        profile = PROFILES[profile_name]
+    else:
         raise ValueError(f"unknown profile {profile_name!r} (choose from {', '.join(PROFILES)})")
-    profile = PROFILES[profile_name]
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: exists and is not a directory")

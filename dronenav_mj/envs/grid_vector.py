@@ -1,0 +1,626 @@
+"""GridNavVectorEnv: B copies of the grid world stepped at once with numpy array arithmetic.
+
+Same MDP, rewards and observations as GridNavEnv (all from `dronenav_mj.mdp`); the state of the
+copies is a handful of integer arrays (cell, goal, distance, step counter) and every step is a
+fixed number of array operations on them, whatever B is.
+
+Autoreset follows gymnasium 1.x: ``NEXT_STEP`` (the default, as in gymnasium) resets a finished
+copy on the following ``step`` call, which ignores that copy's action and returns its first
+observation with reward 0; ``SAME_STEP`` resets it inside the finishing step and puts the last
+observation and step info in ``info["final_obs"]`` / ``info["final_info"]``; ``DISABLED`` leaves
+resetting to ``reset(options={"reset_mask": ...})``. Infos follow the vector convention: one
+array per key plus a boolean ``_key`` mask, laid out exactly as SyncVectorEnv over GridNavEnvs
+lays them out (step keys for copies that stepped, ``cell``/``goal``/``distance`` for copies that
+were reset), except that ``cell`` and ``goal`` are int arrays of shape (B, 2) rather than object
+arrays of tuples, and the string ``outcome`` and ``TimeLimit.truncated`` are left out.
+
+Seeding: one generator, ``self.np_random``, seeded by ``reset(seed=...)``, draws every random
+start/goal pair, for the copies being reset in increasing copy order. Pairs are uniform over the
+ordered distinct pairs of the start's connected component minus ``exclude_pairs``, the same
+distribution GridNavEnv samples from but not the same stream as B GridNavEnvs with seeds
+``seed + i``. Whenever a copy is reset, its start is ``info["cell"]`` and its goal
+``info["goal"]`` (both masked by ``info["_goal"]``), so a GridNavEnv reset with
+``options={"start": ..., "goal": ...}`` replays it exactly. With ``start_goal="fixed"`` no
+randomness is used at all.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from dronenav_mj import mdp
+from dronenav_mj.maps import Cell, GridMap
+
+# Outcome codes, ordered so that `code <= COLLISION` means "terminated"; RESET marks a copy whose
+# step call only resets it (NEXT_STEP autoreset): no reward, no step info.
+GOAL, COLLISION, OFF_GRID, MOVE, RESET = 0, 1, 2, 3, 4
+CODE_OUTCOMES = (mdp.GOAL, mdp.COLLISION, mdp.OFF_GRID, mdp.MOVE)
+KEEPS_DISTANCE = np.array([False, True, True, False, True])
+"""Whether the distance to the goal is unchanged after an outcome code (the drone stays put)."""
+
+STEP_INFO_KEYS = (
+    "is_success",
+    "collision",
+    "off_grid",
+    "cell",
+    "distance",
+    "reward_outcome",
+    "reward_shaping",
+)
+RESET_INFO_KEYS = ("cell", "goal", "distance")
+
+ALLOWED_PAIRS_LIMIT = 1 << 22
+"""Largest number of ordered pairs for which exclusions are handled with an explicit allowed list."""
+
+
+class GridLookup:
+    """Per-map lookup arrays over flat cell indices c = y·N + x: moves, outcomes, observations."""
+
+    def __init__(self, grid: GridMap, mode: str, patch_size: int = mdp.DEFAULT_PATCH) -> None:
+        mdp.check_obs_mode(mode, patch_size)
+        n = grid.size
+        self.n = n
+        self.mode = mode
+        cells = np.arange(n * n, dtype=np.intp)
+        self.x = cells % n
+        self.y = cells // n
+        self.xy = np.stack([self.x, self.y], axis=1).astype(np.int64)
+        occ = grid.occupancy()
+        self.obstacle = occ.reshape(-1)
+        nxt = np.empty((n * n, 4), dtype=np.intp)
+        code = np.empty((n * n, 4), dtype=np.int8)
+        for a, (dx, dy) in enumerate(mdp.MOVES):
+            nx, ny = self.x + dx, self.y + dy
+            inside = (nx >= 0) & (nx < n) & (ny >= 0) & (ny < n)
+            target = np.where(inside, ny * n + nx, cells)
+            nxt[:, a] = target
+            code[:, a] = np.where(
+                inside, np.where(self.obstacle[target], COLLISION, MOVE), OFF_GRID
+            )
+        self.next_cell = nxt.reshape(-1)
+        """Cell reached by action a from cell c, at index 4·c + a (the cell itself when off-grid)."""
+        self.land_cell = np.where(code == COLLISION, cells[:, None], nxt).reshape(-1)
+        """Cell the drone is in after action a from cell c (a collision leaves it in c)."""
+        self.move_code = code.reshape(-1)
+        """Outcome code of action a from cell c ignoring the goal, at index 4·c + a."""
+        n1 = n - 1
+        self.dist_lut = (np.arange(2 * n - 1) / (2 * n1)).astype(np.float32)
+        self.rel_lut = (np.arange(-n1, n1 + 1) / n1).astype(np.float32)
+        self.static_obs = self._static_obs(occ, mode, patch_size)
+        """Observation of every cell with the goal-dependent components left at 0."""
+
+    def _static_obs(self, occ: np.ndarray, mode: str, patch_size: int) -> np.ndarray:
+        n, n1 = self.n, self.n - 1
+        table = np.zeros((n * n, mdp.obs_size(mode, patch_size)), dtype=np.float32)
+        table[:, 0] = (self.x / n1).astype(np.float32)
+        table[:, 1] = (self.y / n1).astype(np.float32)
+        r = max(1, patch_size // 2)
+        # obstacles padded with off-grid cells: free for `paper`, blocked for the other modes
+        pad = np.pad(occ, r, constant_values=mode != "paper")
+        px, py = self.x + r, self.y + r
+        around = [pad[py + dy, px + dx] for dx, dy in mdp.MOVES]
+        if mode == "paper":
+            table[:, 3] = np.logical_or.reduce(around)
+            return table
+        table[:, 4:8] = np.stack(around, axis=1)
+        if mode == "patch":
+            h = patch_size // 2
+            col = 8
+            for oy in range(h, -h - 1, -1):
+                for ox in range(-h, h + 1):
+                    table[:, col] = pad[py + oy, px + ox]
+                    col += 1
+        return table
+
+    def distance(self, cells: np.ndarray, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
+        """Manhattan distance (int64) from each cell to its goal (gx, gy)."""
+        dx = self.x.take(cells)
+        dx -= gx
+        dy = self.y.take(cells)
+        dy -= gy
+        return np.abs(dx, out=dx) + np.abs(dy, out=dy)
+
+    def observe(
+        self, cells: np.ndarray, gx: np.ndarray, gy: np.ndarray, dist: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Observations (float32, one row per cell) of cells with goals (gx, gy); dist if known."""
+        obs = self.static_obs.take(cells, axis=0)
+        if self.mode == "paper":
+            if dist is None:
+                dist = self.distance(cells, gx, gy)
+            obs[:, 2] = self.dist_lut.take(dist)
+        else:
+            n1 = self.n - 1
+            obs[:, 2] = self.rel_lut.take(gx + n1 - self.x.take(cells))
+            obs[:, 3] = self.rel_lut.take(gy + n1 - self.y.take(cells))
+        return obs
+
+    def goal_tables(self, goal: int) -> tuple[np.ndarray, np.ndarray]:
+        """Observation and distance of every cell for one goal (flat index)."""
+        cells = np.arange(self.n * self.n, dtype=np.intp)
+        gx = np.full(cells.shape, self.x[goal])
+        gy = np.full(cells.shape, self.y[goal])
+        dist = self.distance(cells, gx, gy)
+        return self.observe(cells, gx, gy, dist), dist
+
+    def move_tables(self, goal: int, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Outcome code and distance after each move (index 4·c + a) for one goal."""
+        code = self.move_code.copy()
+        code[self.next_cell == goal] = GOAL
+        before = np.repeat(dist, 4)
+        after = np.where(KEEPS_DISTANCE.take(code), before, dist.take(self.next_cell))
+        return code, after
+
+
+class GridNavVectorEnv(VectorEnv):
+    """B copies of GridNavEnv stepped together as integer arrays (see the module docstring)."""
+
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int,
+        map: GridMap | str | Path = "paper10",
+        obs_mode: str = "paper",
+        reward: mdp.RewardConfig | dict | None = None,
+        max_episode_steps: int | None = None,
+        start_goal: str = "fixed",
+        patch_size: int = mdp.DEFAULT_PATCH,
+        start: Cell | None = None,
+        goal: Cell | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        exclude_pairs: list[tuple[Cell, Cell]] | None = None,
+        render_mode: str | None = None,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if render_mode is not None:
+            raise ValueError("GridNavVectorEnv does not render; use GridNavEnv for frames")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            names = ", ".join(m.value for m in AutoresetMode)
+            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r} ({names})") from None
+        self.task = mdp.NavTask(
+            map,
+            obs_mode,
+            reward,
+            max_episode_steps,
+            start_goal,
+            patch_size,
+            start,
+            goal,
+            exclude_pairs,
+        )
+        self.grid = self.task.grid
+        self.num_envs = int(num_envs)
+        self.obs_mode = obs_mode
+        self.max_episode_steps = self.task.max_episode_steps
+        self.render_mode = None
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        self.single_action_space = mdp.action_space()
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.single_observation_space = self.task.observation_space
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+
+        self._lk = GridLookup(self.grid, obs_mode, patch_size)
+        cfg = self.task.reward
+        self._reward_by_code = np.array([*(mdp.outcome_reward(cfg, o) for o in CODE_OUTCOMES), 0.0])
+        self._shaping = cfg.distance_shaping
+        n = self.grid.size
+        self._fixed_start = self.grid.start[1] * n + self.grid.start[0]
+        self._fixed_goal = self.grid.goal[1] * n + self.grid.goal[0]
+        self._fixed_obs, self._fixed_dist = self._lk.goal_tables(self._fixed_goal)
+        self._fixed_code, self._fixed_after = self._lk.move_tables(
+            self._fixed_goal, self._fixed_dist
+        )
+        self._labels: np.ndarray | None = None
+        self._setup_sampling()
+
+        b = self.num_envs
+        self._pos = np.full(b, self._fixed_start, dtype=np.intp)
+        self._gpos = np.full(b, self._fixed_goal, dtype=np.intp)
+        self._gx = self._lk.x[self._gpos]
+        self._gy = self._lk.y[self._gpos]
+        self._dist = self._fixed_dist[self._pos]
+        self._steps = np.zeros(b, dtype=np.int64)
+        self._obs_cell = self._pos.copy()
+        self._needs_reset = np.zeros(b, dtype=bool)
+        self._all_fixed_goal = True
+        self._was_reset = False
+
+    # ------------------------------------------------------------ public state
+
+    @property
+    def cells(self) -> np.ndarray:
+        """Current cell (x, y) of every copy, shape (B, 2)."""
+        return self._lk.xy[self._pos]
+
+    @property
+    def goals(self) -> np.ndarray:
+        """Current episode goal (x, y) of every copy, shape (B, 2)."""
+        return self._lk.xy[self._gpos]
+
+    @property
+    def obs_scale(self) -> np.ndarray:
+        """Factors turning observations into the integer cell features (tabular keys)."""
+        return self.task.obs_scale
+
+    # ------------------------------------------------------------ reset
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all copies, or those of `options["reset_mask"]`; `start`/`goal` override pairs."""
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
+            raise ValueError(f"seed must be an integer or None, got {seed!r}")
+        super().reset(seed=None if seed is None else int(seed))
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        unknown = set(options) - {"start", "goal"}
+        if unknown:
+            raise ValueError(
+                f"unknown reset option {sorted(unknown)[0]!r} (known: start, goal, reset_mask)"
+            )
+        b = self.num_envs
+        if mask is None:
+            idx = np.arange(b)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (b,) or mask.dtype != np.bool_:
+                raise ValueError(f"reset_mask must be a bool array of shape ({b},)")
+            idx = np.flatnonzero(mask)
+            if idx.size == 0:
+                raise ValueError("reset_mask must select at least one copy")
+        start = self._option_cells(options, "start", idx)
+        goal = self._option_cells(options, "goal", idx)
+        self._dist = self._dist.copy()  # the last step's info["distance"] must not change
+        self._reset_copies(idx, start, goal)
+        self._needs_reset[idx] = False
+        self._was_reset = True
+        obs = self._observe(self._obs_cell)
+        is_reset = np.zeros(b, dtype=bool)
+        is_reset[idx] = True
+        info: dict[str, Any] = {}
+        self._add_reset_info(info, is_reset, idx)
+        return obs, info
+
+    def _option_cells(self, options: dict, key: str, idx: np.ndarray) -> np.ndarray | None:
+        """Flat cell indices of a start/goal option for the copies `idx` (None if absent)."""
+        if key not in options:
+            return None
+        value = np.asarray(options[key])
+        b = self.num_envs
+        if value.dtype.kind not in "iu" or value.shape not in ((2,), (b, 2)):
+            raise ValueError(
+                f"reset option {key!r} must be an integer (x, y) or an array of shape ({b}, 2), "
+                f"got {options[key]!r}"
+            )
+        xy = np.broadcast_to(value, (b, 2))[idx].astype(np.int64)
+        n = self.grid.size
+        inside = np.all((xy >= 0) & (xy < n), axis=1)
+        if not inside.all():
+            cell = tuple(int(v) for v in xy[np.argmin(inside)])
+            raise ValueError(f"{key} {cell} lies outside the {n}x{n} grid")
+        return (xy[:, 1] * n + xy[:, 0]).astype(np.intp)
+
+    def _reset_copies(
+        self, idx: np.ndarray, start: np.ndarray | None = None, goal: np.ndarray | None = None
+    ) -> None:
+        """New episodes for copies `idx`: state set, start/goal sampled or taken from options."""
+        k = idx.size
+        fixed = self.task.start_goal == "fixed"
+        if fixed and start is None and goal is None and self._all_fixed_goal:
+            # the common autoreset: goal arrays already hold the fixed goal
+            self._pos[idx] = self._fixed_start
+            self._obs_cell[idx] = self._fixed_start
+            self._dist[idx] = self._fixed_dist[self._fixed_start]
+            self._steps[idx] = 0
+            return
+        if not fixed and (start is None or goal is None):
+            s, g = self._sample_pairs(k)
+        else:
+            s = np.full(k, self._fixed_start, dtype=np.intp)
+            g = np.full(k, self._fixed_goal, dtype=np.intp)
+        if start is not None:
+            s = start
+        if goal is not None:
+            g = goal
+        if start is not None or goal is not None:
+            self._check_pairs(s, g)
+        self._pos[idx] = s
+        self._obs_cell[idx] = s
+        self._gpos[idx] = g
+        gx, gy = self._lk.x[g], self._lk.y[g]
+        self._gx[idx] = gx
+        self._gy[idx] = gy
+        self._dist[idx] = self._lk.distance(s, gx, gy)
+        self._steps[idx] = 0
+        if not fixed:
+            self._all_fixed_goal = False
+        else:
+            self._all_fixed_goal = bool(np.all(self._gpos == self._fixed_goal))
+
+    def _check_pairs(self, s: np.ndarray, g: np.ndarray) -> None:
+        """ValueError (GridMap.check_pair's message) unless every pair is free, distinct, connected."""
+        labels = self._component_labels()
+        bad = (labels[s] < 0) | (labels[g] < 0) | (s == g) | (labels[s] != labels[g])
+        if bad.any():
+            i = int(np.argmax(bad))
+            xy = self._lk.xy
+            self.grid.check_pair(tuple(map(int, xy[s[i]])), tuple(map(int, xy[g[i]])))
+            raise ValueError(f"invalid start/goal pair {xy[s[i]]} -> {xy[g[i]]}")
+
+    def _component_labels(self) -> np.ndarray:
+        """Connected-component label of every cell (-1 on obstacles), computed once."""
+        if self._labels is None:
+            n = self.grid.size
+            labels = np.where(self._lk.obstacle, -1, -2)
+            label = 0
+            for c in np.flatnonzero(labels == -2):
+                if labels[c] != -2:
+                    continue
+                comp = self.grid.reachable_from((int(c % n), int(c // n)))
+                labels[[y * n + x for x, y in comp]] = label
+                label += 1
+            self._labels = labels
+        return self._labels
+
+    # ------------------------------------------------------------ random pairs
+
+    def _setup_sampling(self) -> None:
+        """Component of the map's start and the excluded pairs, as index arrays."""
+        n = self.grid.size
+        comp = np.array(
+            sorted(y * n + x for x, y in self.grid.reachable_from(self.grid.start)),
+            dtype=np.intp,
+        )
+        self._comp = comp
+        k = comp.size
+        where = np.full(n * n, -1, dtype=np.int64)
+        where[comp] = np.arange(k)
+        codes = []
+        for s, g in self.task.exclude_pairs:
+            if self.grid.in_bounds(s) and self.grid.in_bounds(g):
+                i, j = where[s[1] * n + s[0]], where[g[1] * n + g[0]]
+                if i >= 0 and j >= 0 and i != j:
+                    codes.append(i * k + j)
+        excluded = np.unique(np.array(codes, dtype=np.int64))
+        self._excluded = excluded if excluded.size else None
+        self._all_excluded = excluded.size == k * (k - 1)
+        self._allowed: np.ndarray | None = None
+        if self._excluded is not None and not self._all_excluded and k * k <= ALLOWED_PAIRS_LIMIT:
+            allowed = np.arange(k * k, dtype=np.int64)
+            allowed = allowed[(allowed // k) != (allowed % k)]
+            self._allowed = np.setdiff1d(allowed, excluded, assume_unique=True)
+
+    def _sample_pairs(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """m (start, goal) flat-index pairs, uniform over the allowed ordered pairs."""
+        k = self._comp.size
+        if k < 2:
+            raise ValueError("the map has fewer than two connected free cells")
+        if self._all_excluded:
+            raise ValueError("every start/goal pair of the map is excluded")
+        rng = self.np_random
+        if self._allowed is not None:
+            code = self._allowed[rng.integers(self._allowed.size, size=m)]
+            i, j = code // k, code % k
+        else:
+            i, j = self._distinct_pairs(rng, m, k)
+            if self._excluded is not None:
+                for _ in range(10_000):
+                    bad = np.flatnonzero(np.isin(i * k + j, self._excluded))
+                    if bad.size == 0:
+                        break
+                    i[bad], j[bad] = self._distinct_pairs(rng, bad.size, k)
+                else:
+                    raise ValueError("every start/goal pair of the map is excluded")
+        return self._comp[i], self._comp[j]
+
+    @staticmethod
+    def _distinct_pairs(rng: np.random.Generator, m: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """m uniform ordered pairs (i, j) of distinct indices in 0..k-1."""
+        i = rng.integers(k, size=m)
+        j = rng.integers(k - 1, size=m)
+        j += j >= i
+        return i, j
+
+    # ------------------------------------------------------------ step
+
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        """The actions as an intp array of shape (B,), or ValueError naming the bad value."""
+        a = np.asarray(actions)
+        b = self.num_envs
+        if a.shape != (b,):
+            if a.size != b or b != 1:
+                raise ValueError(f"actions must have shape ({b},), got {a.shape}")
+            a = a.reshape(1)
+        if a.dtype != np.intp:
+            if a.dtype.kind not in "iu":
+                try:
+                    ai = a.astype(np.intp)
+                except (TypeError, ValueError):
+                    raise ValueError(f"actions must be integers in 0..3, got {a!r}") from None
+                if not np.array_equal(ai, a):
+                    raise ValueError(f"actions must be integers in 0..3, got {a!r}")
+                a = ai
+            elif a.dtype.kind == "u" or a.dtype.itemsize > np.dtype(np.intp).itemsize:
+                if a.max() > 3:
+                    raise ValueError(f"actions must be integers in 0..3, got {a.max()!r}")
+            a = a.astype(np.intp)
+        if (a.view(np.uintp) > 3).any():  # negatives wrap to huge values
+            bad = a[(a < 0) | (a > 3)][0]
+            raise ValueError(f"actions must be integers in 0..3, got {bad!r}")
+        return a
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One action per copy; finished copies are reset per `autoreset_mode`."""
+        if not self._was_reset:
+            raise RuntimeError("call reset() before step()")
+        a = self._check_actions(actions)
+        lk = self._lk
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._needs_reset.any():
+            i = int(np.argmax(self._needs_reset))
+            raise RuntimeError(
+                f"copy {i} finished its episode: reset it with options={{'reset_mask': ...}} "
+                "before stepping it (autoreset_mode=DISABLED)"
+            )
+        pos = self._pos
+        move = pos << 2
+        move += a
+        nxt = lk.next_cell.take(move)
+        reset_now = self._needs_reset
+        reset_idx = reset_now.nonzero()[0] if mode == AutoresetMode.NEXT_STEP else _NONE
+        d_before = self._dist
+        d_next = None
+        if self._all_fixed_goal:  # the goal is in the per-move tables
+            code = self._fixed_code.take(move)
+            d_after = self._fixed_after.take(move)
+            if reset_idx.size:
+                code[reset_idx] = RESET
+                d_after[reset_idx] = d_before.take(reset_idx)
+        else:
+            code = lk.move_code.take(move)
+            code[nxt == self._gpos] = GOAL
+            if reset_idx.size:
+                code[reset_idx] = RESET
+            d_next = lk.distance(nxt, self._gx, self._gy)
+            d_after = np.where(KEEPS_DISTANCE.take(code), d_before, d_next)
+        base = self._reward_by_code.take(code)
+        if self._shaping:
+            shaping = self._shaping * (d_before - d_after)
+            reward = base + shaping
+        else:
+            shaping = np.zeros(self.num_envs)
+            reward = base.copy()
+        terminated = code <= COLLISION
+        collided = code == COLLISION
+        self._pos = lk.land_cell.take(move)
+        self._obs_cell = nxt
+        self._dist = d_after
+        self._steps += 1
+        if reset_idx.size:
+            self._reset_copies(reset_idx)  # writes the new starts into nxt and d_after
+            if d_next is not None:
+                d_next[reset_idx] = d_after.take(reset_idx)
+        truncated = np.greater(self._steps >= self.max_episode_steps, terminated)
+        obs = self._observe(nxt, d_next)
+        values = {
+            "is_success": code == GOAL,
+            "collision": collided,
+            "off_grid": code == OFF_GRID,
+            "reward_outcome": base,
+            "reward_shaping": shaping,
+        }
+        if mode == AutoresetMode.SAME_STEP:
+            done = terminated | truncated
+            if done.any():
+                info = self._same_step_reset(obs, values, done)
+                self._needs_reset = np.zeros(self.num_envs, dtype=bool)
+                return obs, reward, terminated, truncated, info
+        # NEXT_STEP copies being reset have code RESET, so their step values are all zero
+        info = {}
+        if reset_idx.size < self.num_envs:
+            stepped = ~reset_now
+            for key, value in values.items():
+                info[key], info["_" + key] = value, stepped.copy()
+        everyone = np.ones(self.num_envs, dtype=bool)
+        info["cell"], info["_cell"] = lk.xy.take(nxt, axis=0), everyone
+        info["distance"], info["_distance"] = d_after.copy(), everyone.copy()
+        if reset_idx.size:
+            goal = np.zeros((self.num_envs, 2), dtype=np.int64)
+            goal[reset_idx] = lk.xy.take(self._gpos.take(reset_idx), axis=0)
+            info["goal"], info["_goal"] = goal, reset_now.copy()
+        self._needs_reset = terminated | truncated
+        return obs, reward, terminated, truncated, info
+
+    def _observe(self, cells: np.ndarray, dist: np.ndarray | None = None) -> np.ndarray:
+        """Observations of the copies at `cells` (their own goals); `dist` their goal distances."""
+        if self._all_fixed_goal:
+            return self._fixed_obs.take(cells, axis=0)
+        return self._lk.observe(cells, self._gx, self._gy, dist)
+
+    def _same_step_reset(
+        self, obs: np.ndarray, values: dict[str, np.ndarray], done: np.ndarray
+    ) -> dict[str, Any]:
+        """SAME_STEP: final_obs/final_info of the finished copies, which are reset into `obs`."""
+        lk = self._lk
+        idx = np.flatnonzero(done)
+        values = {
+            **values,
+            "cell": lk.xy.take(self._obs_cell, axis=0),
+            "distance": self._dist.copy(),
+        }
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        final_obs[idx] = list(obs[idx])
+        info: dict[str, Any] = {
+            "final_obs": final_obs,
+            "_final_obs": done.copy(),
+            "final_info": _masked(values, done),
+            "_final_info": done.copy(),
+        }
+        self._reset_copies(idx)
+        obs[idx] = self._reset_obs(idx)
+        if idx.size < self.num_envs:
+            info.update(_masked({k: values[k] for k in values if k not in RESET_INFO_KEYS}, ~done))
+        everyone = np.ones(self.num_envs, dtype=bool)
+        info["cell"], info["_cell"] = lk.xy.take(self._obs_cell, axis=0), everyone
+        info["distance"], info["_distance"] = self._dist.copy(), everyone.copy()
+        goal = np.zeros((self.num_envs, 2), dtype=np.int64)
+        goal[idx] = lk.xy.take(self._gpos.take(idx), axis=0)
+        info["goal"], info["_goal"] = goal, done.copy()
+        return info
+
+    def _reset_obs(self, idx: np.ndarray) -> np.ndarray:
+        """First observations of copies `idx`, which have just been reset."""
+        s = self._pos[idx]
+        if self._all_fixed_goal:
+            return self._fixed_obs.take(s, axis=0)
+        return self._lk.observe(s, self._gx[idx], self._gy[idx], self._dist[idx])
+
+    def _add_reset_info(self, info: dict[str, Any], mask: np.ndarray, idx: np.ndarray) -> None:
+        """Reset keys (cell = start, goal, distance) for copies `idx`, merged into `info`."""
+        b = self.num_envs
+        cell = np.zeros((b, 2), dtype=np.int64)
+        distance = np.zeros(b, dtype=np.int64)
+        goal = np.zeros((b, 2), dtype=np.int64)
+        cell[idx] = self._lk.xy[self._pos[idx]]
+        distance[idx] = self._dist[idx]
+        goal[idx] = self._lk.xy[self._gpos[idx]]
+        info["cell"], info["_cell"] = cell, mask.copy()
+        info["distance"], info["_distance"] = distance, mask.copy()
+        info["goal"], info["_goal"] = goal, mask.copy()
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release: the copies are plain arrays."""
+
+    def __repr__(self) -> str:
+        return (
+            f"GridNavVectorEnv({self.grid.name or f'{self.grid.size}x{self.grid.size}'}, "
+            f"num_envs={self.num_envs}, obs_mode={self.obs_mode!r}, "
+            f"start_goal={self.task.start_goal!r}, autoreset_mode={self.autoreset_mode.value})"
+        )
+
+
+_NONE = np.zeros(0, dtype=np.intp)
+
+
+def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
+    """Info entries with their `_key` masks, zeroed where `mask` is False (vector convention)."""
+    info: dict[str, np.ndarray] = {}
+    off = (~mask).nonzero()[0]
+    for key, value in values.items():
+        value = value.copy()
+        value[off] = 0
+        info[key], info["_" + key] = value, mask.copy()
+    return info

@@ -1,0 +1,1 @@
+"""The MuJoCo side of the physics world: scene building and the quadrotor controller."""

@@ -1,0 +1,286 @@
+"""The MuJoCo scene of a GridMap, built with MjSpec: floor, pillars, goal marker, cameras, drone.
+
+World convention: the map's south-west corner is the world origin, x points east, y north, and
+cell (x, y) is the square [x·c, (x+1)·c] × [y·c, (y+1)·c] with its centre at
+((x + 0.5)·c, (y + 0.5)·c) for cell size c. A world position p is (p / c − 0.5) in *cell units*,
+so rounding cell units gives the cell whose centre is nearest.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from dronenav_mj.maps import Cell, GridMap
+
+MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+QUADROTOR_XML = MODELS_DIR / "quadrotor.xml"
+DRONE_PREFIX = "drone/"
+DRONE_BODY = DRONE_PREFIX + "quadrotor"
+GOAL_BODY = "goal"
+FLOOR = "floor"
+
+
+@dataclass(frozen=True)
+class SceneConfig:
+    """Geometry of the physics world; None radius/height mean 0.3·cell and altitude + 1 m."""
+
+    cell_size: float = 1.0
+    altitude: float = 1.0
+    pillar_radius: float | None = None
+    pillar_height: float | None = None
+    timestep: float = 0.002
+
+    def __post_init__(self) -> None:
+        for name in ("cell_size", "altitude", "timestep"):
+            _check_positive(name, getattr(self, name))
+        if self.pillar_radius is None:
+            object.__setattr__(self, "pillar_radius", 0.3 * self.cell_size)
+        if self.pillar_height is None:
+            object.__setattr__(self, "pillar_height", self.altitude + 1.0)
+        _check_positive("pillar_radius", self.pillar_radius)
+        _check_positive("pillar_height", self.pillar_height)
+        if self.pillar_radius >= 0.5 * self.cell_size:  # type: ignore[operator]
+            raise ValueError(
+                f"pillar_radius must be below half the cell size {self.cell_size}, "
+                f"got {self.pillar_radius}"
+            )
+        if self.altitude < 0.3:
+            raise ValueError(f"altitude must be at least 0.3 m, got {self.altitude}")
+        if self.pillar_height <= self.altitude + 0.1:  # type: ignore[operator]
+            raise ValueError(
+                f"pillar_height must exceed the altitude {self.altitude} by more than 0.1 m, "
+                f"got {self.pillar_height}"
+            )
+
+
+def _check_positive(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    if not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+
+
+def cell_centre(cell: Cell, cell_size: float = 1.0) -> tuple[float, float]:
+    """World (x, y) of a cell's centre."""
+    return (cell[0] + 0.5) * cell_size, (cell[1] + 0.5) * cell_size
+
+
+def to_cell_units(x: float, y: float, cell_size: float = 1.0) -> tuple[float, float]:
+    """World (x, y) in cell units: cell (i, j)'s centre is (i, j)."""
+    return x / cell_size - 0.5, y / cell_size - 0.5
+
+
+def pillar_name(cell: Cell) -> str:
+    """Geom name of the pillar standing on an obstacle cell."""
+    return f"pillar_{cell[0]}_{cell[1]}"
+
+
+@dataclass
+class Scene:
+    """A compiled scene and the ids the physics env needs."""
+
+    model: mujoco.MjModel
+    grid: GridMap
+    config: SceneConfig
+    drone_body: int
+    drone_geoms: frozenset[int]
+    pillar_cells: dict[int, Cell]
+    goal_mocap: int
+    hover_qpos: np.ndarray
+    hover_ctrl: np.ndarray
+    names: dict[int, str] = field(default_factory=dict)
+
+    def geom_name(self, geom: int) -> str:
+        """Name of a geom id (its id as text when unnamed)."""
+        return self.names.get(geom) or f"geom{geom}"
+
+
+def build_spec(grid: GridMap, config: SceneConfig | None = None) -> mujoco.MjSpec:
+    """The MjSpec of the whole scene for a map (drone at the start cell, hovering)."""
+    cfg = config or SceneConfig()
+    spec = mujoco.MjSpec()
+    spec.modelname = f"dronenav {grid.name or f'{grid.size}x{grid.size}'}"
+    spec.option.timestep = cfg.timestep
+    _add_visual(spec)
+    _add_assets(spec, cfg)
+    world = spec.worldbody
+    span = grid.size * cfg.cell_size
+    cx = cy = 0.5 * span
+    world.add_light(
+        name="sun",
+        pos=[cx, cy, 4.0 * cfg.pillar_height],  # type: ignore[operator]
+        dir=[0.3, 0.4, -1.0],
+        type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL,
+        diffuse=[0.6, 0.6, 0.6],
+        castshadow=True,
+    )
+    # the checker starts at the plane's centre: put it on a cell corner so squares match cells
+    half_cells = math.ceil(grid.size / 2)
+    floor_c, floor_half = half_cells * cfg.cell_size, (half_cells + 1) * cfg.cell_size
+    world.add_geom(
+        name=FLOOR,
+        type=mujoco.mjtGeom.mjGEOM_PLANE,
+        size=[floor_half, floor_half, 0.05],
+        pos=[floor_c, floor_c, 0.0],
+        material="floor",
+    )
+    _add_pillars(spec, grid, cfg)
+    _add_goal(spec, grid, cfg)
+    _add_cameras(spec, span, cfg)
+    _attach_drone(spec, grid, cfg)
+    return spec
+
+
+def build_scene(grid: GridMap, config: SceneConfig | None = None) -> Scene:
+    """Compile the scene of a map and collect the drone, pillar and goal ids."""
+    cfg = config or SceneConfig()
+    spec = build_spec(grid, cfg)
+    hover_qpos, hover_ctrl = _hover_key()
+    model = spec.compile()
+    drone = model.body(DRONE_BODY).id
+    drone_geoms = frozenset(
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == drone and (model.geom_contype[g] or model.geom_conaffinity[g])
+    )
+    pillar_cells = {model.geom(pillar_name(c)).id: c for c in sorted(grid.obstacles)}
+    names = {g: model.geom(g).name for g in range(model.ngeom)}
+    goal_mocap = int(model.body_mocapid[model.body(GOAL_BODY).id])
+    return Scene(
+        model,
+        grid,
+        cfg,
+        drone,
+        drone_geoms,
+        pillar_cells,
+        goal_mocap,
+        hover_qpos,
+        hover_ctrl,
+        names,
+    )
+
+
+def _hover_key() -> tuple[np.ndarray, np.ndarray]:
+    child = mujoco.MjSpec.from_file(str(QUADROTOR_XML))
+    key = next(k for k in child.keys if k.name == "hover")
+    return np.array(key.qpos, dtype=np.float64), np.array(key.ctrl, dtype=np.float64)
+
+
+def _add_visual(spec: mujoco.MjSpec) -> None:
+    vis = spec.visual
+    vis.headlight.diffuse = [0.5, 0.5, 0.5]
+    vis.headlight.ambient = [0.3, 0.3, 0.3]
+    vis.headlight.specular = [0.0, 0.0, 0.0]
+    vis.global_.offwidth = 1280
+    vis.global_.offheight = 720
+    vis.global_.azimuth = -120.0
+    vis.global_.elevation = -35.0
+
+
+def _add_assets(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
+    spec.add_texture(
+        name="skybox",
+        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.3, 0.5, 0.7],
+        rgb2=[0.0, 0.0, 0.0],
+        width=512,
+        height=3072,
+    )
+    spec.add_texture(
+        name="floor",
+        type=mujoco.mjtTexture.mjTEXTURE_2D,
+        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+        mark=mujoco.mjtMark.mjMARK_EDGE,
+        rgb1=[0.2, 0.3, 0.4],
+        rgb2=[0.1, 0.2, 0.3],
+        markrgb=[0.8, 0.8, 0.8],
+        width=300,
+        height=300,
+    )
+    floor = spec.add_material(name="floor", texuniform=True, reflectance=0.2)
+    floor.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor"
+    floor.texrepeat = [1.0 / cfg.cell_size, 1.0 / cfg.cell_size]  # one checker square per cell
+    spec.add_material(name="pillar", rgba=[0.55, 0.5, 0.45, 1.0])
+    spec.add_material(name="goal", rgba=[0.2, 0.8, 0.3, 0.5])
+
+
+def _add_pillars(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
+    half = 0.5 * cfg.pillar_height  # type: ignore[operator]
+    for cell in sorted(grid.obstacles):
+        x, y = cell_centre(cell, cfg.cell_size)
+        spec.worldbody.add_geom(
+            name=pillar_name(cell),
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[cfg.pillar_radius, half, 0.0],
+            pos=[x, y, half],
+            material="pillar",
+        )
+
+
+def _add_goal(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
+    """A mocap body (moved at reset) with a pad on the floor and a beacon at flight altitude."""
+    x, y = cell_centre(grid.goal, cfg.cell_size)
+    body = spec.worldbody.add_body(name=GOAL_BODY, mocap=True, pos=[x, y, 0.0])
+    visual = {"contype": 0, "conaffinity": 0, "group": 2, "material": "goal"}
+    body.add_geom(
+        name="goal_pad",
+        type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+        size=[0.35 * cfg.cell_size, 0.005, 0.0],
+        pos=[0.0, 0.0, 0.005],
+        **visual,
+    )
+    body.add_geom(
+        name="goal_beacon",
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.03, 0.0, 0.0],
+        pos=[0.0, 0.0, cfg.altitude],
+        **visual,
+    )
+
+
+def _look_at(eye: list[float], target: list[float]) -> list[float]:
+    """Quaternion of a camera at `eye` looking at `target`, image x horizontal."""
+    f = np.subtract(target, eye, dtype=np.float64)
+    f /= np.linalg.norm(f)
+    right = np.cross(f, [0.0, 0.0, 1.0])
+    if np.linalg.norm(right) < 1e-9:
+        right = np.array([1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, f)
+    mat = np.column_stack([right, up, -f]).ravel()
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, mat)
+    return quat.tolist()
+
+
+def _add_cameras(spec: mujoco.MjSpec, span: float, cfg: SceneConfig) -> None:
+    c = 0.5 * span
+    fovy = 45.0
+    top_h = 1.15 * c / math.tan(math.radians(fovy / 2)) + cfg.pillar_height  # type: ignore[operator]
+    spec.worldbody.add_camera(name="top", pos=[c, c, top_h], quat=[1, 0, 0, 0], fovy=fovy)
+    eye = [c, c - 1.05 * span, 0.95 * span + cfg.altitude]
+    spec.worldbody.add_camera(
+        name="overview", pos=eye, quat=_look_at(eye, [c, c + 0.05 * span, 0.0]), fovy=fovy
+    )
+
+
+def _attach_drone(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
+    child = mujoco.MjSpec.from_file(str(QUADROTOR_XML))
+    x, y = cell_centre(grid.start, cfg.cell_size)
+    frame = spec.worldbody.add_frame(pos=[x, y, cfg.altitude - 1.0])
+    body = frame.attach_body(child.body("quadrotor"), DRONE_PREFIX, "")
+    # trackcom keeps the offset to the drone and the orientation fixed: a chase view from the south
+    offset = [0.0, -2.5 * cfg.cell_size, 1.5 * cfg.cell_size]
+    body.add_camera(
+        name="chase",
+        mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM,
+        pos=offset,
+        quat=_look_at(offset, [0.0, 0.0, 0.0]),
+        fovy=50.0,
+    )

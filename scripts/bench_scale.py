@@ -1,0 +1,143 @@
+"""Scaling benchmarks: env steps/s of the vectorized grid world against the single GridNavEnv.
+
+    .venv/bin/python scripts/bench_scale.py [--seconds S] [--json FILE] [--sections NAME ...]
+
+Each section is a function returning a dict of figures; main() merges the dicts of the sections
+it runs into one result (printed, and written with --json). Env steps = B × vector steps; random
+actions are generated before timing, so the policy costs nothing. Figures are wall-clock rates
+(best of three repeats); the `_cpu_` twins divide by this process's CPU time instead, which stays
+meaningful when other jobs share the cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from dronenav_mj.envs.grid import GridNavEnv
+from dronenav_mj.envs.grid_vector import GridNavVectorEnv
+
+VECTOR_SIZES = (1, 64, 4096)
+
+
+def _timed(run_chunk: Callable[[], int], seconds: float, repeats: int = 3) -> tuple[float, float]:
+    """(best wall-clock rate, best CPU-time rate) of `run_chunk` (returns env steps) over repeats."""
+    run_chunk()  # warm-up
+    best_wall = best_cpu = 0.0
+    for _ in range(repeats):
+        steps = 0
+        w0, c0 = time.perf_counter(), time.process_time()
+        while True:
+            steps += run_chunk()
+            wall = time.perf_counter() - w0
+            if wall >= seconds / repeats:
+                break
+        cpu = max(time.process_time() - c0, 1e-9)
+        best_wall = max(best_wall, steps / wall)
+        best_cpu = max(best_cpu, steps / cpu)
+    return best_wall, best_cpu
+
+
+def vector_steps_per_s(
+    num_envs: int, seconds: float, map: str = "paper10", obs_mode: str = "paper", **kw: object
+) -> tuple[float, float]:
+    """Env steps/s (wall, CPU) of GridNavVectorEnv(num_envs) under random actions."""
+    env = GridNavVectorEnv(num_envs, map, obs_mode, **kw)
+    env.reset(seed=0)
+    chunk = max(16, min(1024, (1 << 20) // num_envs))
+    actions = np.random.default_rng(0).integers(0, 4, size=(chunk, num_envs)).astype(np.intp)
+
+    def run_chunk() -> int:
+        for a in actions:
+            env.step(a)
+        return chunk * num_envs
+
+    return _timed(run_chunk, seconds)
+
+
+def single_steps_per_s(seconds: float, map: str = "paper10", obs_mode: str = "paper") -> tuple:
+    """Env steps/s (wall, CPU) of one GridNavEnv under random actions, resetting on episode end."""
+    env = GridNavEnv(map, obs_mode)
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, 4, size=10_000).tolist()
+
+    def run_chunk() -> int:
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        return len(actions)
+
+    return _timed(run_chunk, seconds)
+
+
+def bench_vector_grid(seconds: float = 1.0, sizes: tuple[int, ...] = VECTOR_SIZES) -> dict:
+    """GridNavVectorEnv steps/s for each B (fixed and random start/goal) vs the single env."""
+    single, single_cpu = single_steps_per_s(seconds)
+    vec, vec_cpu, rnd, rnd_cpu = {}, {}, {}, {}
+    for b in sizes:
+        vec[str(b)], vec_cpu[str(b)] = vector_steps_per_s(b, seconds)
+    big = str(max(sizes))
+    rnd[big], rnd_cpu[big] = vector_steps_per_s(max(sizes), seconds, start_goal="random")
+    return {
+        "single_grid_steps_per_s": single,
+        "vector_grid_steps_per_s": vec,
+        "vector_grid_random_steps_per_s": rnd,
+        "single_grid_cpu_steps_per_s": single_cpu,
+        "vector_grid_cpu_steps_per_s": vec_cpu,
+        "vector_grid_random_cpu_steps_per_s": rnd_cpu,
+    }
+
+
+def print_vector_grid(result: dict) -> None:
+    """The vector-grid table: env steps/s (wall and CPU) and the speed-up over the single env."""
+    single = result["single_grid_steps_per_s"]
+    rows = [("GridNavEnv (single)", single, result["single_grid_cpu_steps_per_s"])]
+    for b, rate in result["vector_grid_steps_per_s"].items():
+        rows.append((f"GridNavVectorEnv B={b}", rate, result["vector_grid_cpu_steps_per_s"][b]))
+    for b, rate in result["vector_grid_random_steps_per_s"].items():
+        cpu = result["vector_grid_random_cpu_steps_per_s"][b]
+        rows.append((f"GridNavVectorEnv B={b} random s/g", rate, cpu))
+    print(f"{'paper10, paper obs':<36} {'env steps/s':>14} {'CPU steps/s':>14} {'vs single':>10}")
+    for name, rate, cpu in rows:
+        print(f"{name:<36} {rate:>14,.0f} {cpu:>14,.0f} {rate / single:>9.1f}x")
+    big = max(result["vector_grid_steps_per_s"], key=int)
+    goal = "met" if result["vector_grid_steps_per_s"][big] >= 10e6 else "NOT met"
+    print(f"goal >= 10 M env steps/s at B={big}: {goal}")
+
+
+SECTIONS: dict[str, tuple[Callable[[float], dict], Callable[[dict], None]]] = {
+    "vector_grid": (lambda seconds: bench_vector_grid(seconds), print_vector_grid),
+}
+"""Section name -> (run returning figures, print of those figures)."""
+
+
+def main() -> None:
+    """Run the chosen sections, print their tables, write the merged figures as JSON."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
+    parser.add_argument("--json", default=None, help="write the merged figures to this file")
+    parser.add_argument("--sections", nargs="+", choices=sorted(SECTIONS), default=list(SECTIONS))
+    args = parser.parse_args()
+    result: dict = {"load_average_1m": os.getloadavg()[0], "cpu_count": os.cpu_count()}
+    for name in args.sections:
+        run, show = SECTIONS[name]
+        figures = run(args.seconds)
+        show(figures)
+        result.update(figures)
+    print(
+        f"load average (1 min) at start: {result['load_average_1m']:.2f} on {os.cpu_count()} CPUs"
+    )
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(result, fh, indent=2)
+            fh.write("\n")
+
+
+if __name__ == "__main__":
+    main()

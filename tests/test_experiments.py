@@ -1,0 +1,99 @@
+"""The experiment: claims verdicts on synthetic results, a tiny reproduce end to end, worker independence."""
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from dronenav_mj.experiments.claims import DOES_NOT_HOLD, HOLDS, INCONCLUSIVE, verdict
+from dronenav_mj.experiments.reproduce import PROFILES, build_trials, reproduce
+from dronenav_mj.experiments.runner import learning_curve
+
+TEST_PROFILE = replace(
+    PROFILES["tiny"], name="test", episodes=15, eval_every=5, heldout=2, other_maps=(),
+    random_maps=0, physics_episodes=2, physics_eval_steps=4,
+)
+
+
+def test_verdict_holds_when_clearly_better():
+    assert verdict([10, 11, 12, 13, 14], [1, 2, 3, 4, 5], higher_is_better=True)["verdict"] == HOLDS
+    # lower is better: DQN needs fewer episodes
+    assert verdict([100, 120, 110], [900, 950, 1000], higher_is_better=False)["verdict"] == HOLDS
+
+
+def test_verdict_does_not_hold_when_worse_or_equal():
+    assert verdict([1, 2, 3, 4, 5], [10, 11, 12, 13, 14], True)["verdict"] == DOES_NOT_HOLD
+    equal = verdict([1.0, 1.0, 1.0], [1.0, 1.0, 1.0], True)
+    assert equal["verdict"] == DOES_NOT_HOLD and equal["p_better"] == 0.5
+
+
+def test_verdict_inconclusive_when_overlapping():
+    assert verdict([1, 5, 9], [2, 4, 8], True)["verdict"] == INCONCLUSIVE
+    assert verdict([], [1.0], True)["verdict"] == INCONCLUSIVE
+
+
+def test_learning_curve_solved_means_every_later_evaluation_succeeds():
+    evals = [(10, 100, 0.1, False), (20, 200, 0.2, True), (30, 300, 0.3, False), (40, 400, 0.4, True), (50, 500, 0.5, True)]
+    curve = learning_curve(evals)
+    assert curve["episodes_to_solve"] == 40 and curve["steps_to_solve"] == 400
+    assert learning_curve([(10, 1, 0.1, False)])["solved"] is False
+
+
+def test_trials_are_equal_terms():
+    trials = build_trials(PROFILES["quick"])
+    main = [t for t in trials if t.tags["group"] == "main" and t.tags["algo"] in ("qlearning", "dqn")]
+    budgets = {(t.run["episodes"], t.run["map"]) for t in main}
+    assert len(budgets) == 1
+    seeds = {a: sorted(t.tags["seed"] for t in main if t.tags["algo"] == a and t.tags["obs"] == "paper") for a in ("qlearning", "dqn")}
+    assert seeds["qlearning"] == seeds["dqn"] == [0, 1, 2]
+    fair = [t for t in trials if t.tags["group"] == "fair"]
+    heldout = {tuple(map(tuple, p)) for p in fair[0].evals[0].pairs}
+    excluded = {tuple(map(tuple, p)) for p in fair[0].run["exclude_pairs"]}
+    assert heldout <= excluded
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("repro")
+    one = reproduce(TEST_PROFILE, root / "w1", workers=1, progress=False, video=False)
+    two = reproduce(TEST_PROFILE, root / "w2", workers=2, progress=False, video=False)
+    return root, one, two
+
+
+def test_tiny_reproduce_writes_every_file(tiny_runs):
+    root, payload, _ = tiny_runs
+    out = root / "w1"
+    for name in ("report.md", "results.json", "timing.json"):
+        assert (out / name).is_file()
+    results = json.loads((out / "results.json").read_text())
+    assert set(results) >= {"profile", "versions", "trials", "tables", "claims", "errors"}
+    assert results["errors"] == []
+    assert set(results["tables"]) == {"main", "fair", "random_maps", "physics", "family"}
+    for obs in ("paper", "relative"):
+        assert set(results["claims"][obs]) == {"convergence", "reward", "collisions", "paths", "generalization", "variance"}
+        for claim in results["claims"][obs].values():
+            assert claim["verdict"] in (HOLDS, DOES_NOT_HOLD, INCONCLUSIVE)
+    trial = results["trials"][0]
+    assert set(trial) >= {"name", "tags", "config", "summary", "curve", "evals"}
+    assert (out / "runs" / trial["name"] / "metrics.csv").is_file()
+    report = (out / "report.md").read_text()
+    assert "## The paper's claims" in report and "Physics vs grid" in report
+
+
+def test_results_do_not_depend_on_worker_count(tiny_runs):
+    root, _, _ = tiny_runs
+    a = json.loads((root / "w1" / "results.json").read_text())
+    b = json.loads((root / "w2" / "results.json").read_text())
+    assert a["trials"] == b["trials"]
+    assert a["tables"] == b["tables"] and a["claims"] == b["claims"]
+
+
+def test_rerun_skips_completed_trials(tiny_runs):
+    root, _, _ = tiny_runs
+    out = root / "w1"
+    marker = next((out / "runs").iterdir()) / "result.json"
+    before = marker.stat().st_mtime_ns
+    again = reproduce(TEST_PROFILE, out, workers=1, progress=False, video=False)
+    assert marker.stat().st_mtime_ns == before
+    assert again["trials"] == json.loads((out / "results.json").read_text())["trials"]
