@@ -80,7 +80,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--goal", type=_cell, default=None, help="X,Y")
     p.add_argument("--config", type=Path, default=None, help="TOML file of run settings")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--out", type=Path, default=None, help="the new run directory")
+    p.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="continue an interrupted run (its saved config wins)",
+    )
+    p.add_argument("--checkpoint-every", type=_positive_int, default=100, metavar="EPISODES")
     p.add_argument("--no-progress", action="store_true")
 
     p = sub.add_parser("eval", help="evaluate a trained run greedily")
@@ -242,8 +250,26 @@ def cmd_train(args: argparse.Namespace) -> int:
     from dronenav_mj.train import train_run
 
     torch.set_num_threads(1)
+    if args.resume is not None:
+        if args.out is not None or args.config is not None or args.overrides:
+            raise UserError(
+                "--resume continues a run as it was configured: give no --out, --config or --set"
+            )
+        summary = train_run(
+            None,
+            args.resume,
+            progress=not args.no_progress,
+            resume=True,
+            checkpoint_every=args.checkpoint_every,
+        )
+        print(f"resumed and finished {args.resume}: {summary['episodes']} episodes")
+        return 0
+    if args.out is None:
+        raise UserError("train needs --out DIR (or --resume DIR)")
     cfg = run_config_from_args(args)
-    summary = train_run(cfg, args.out, progress=not args.no_progress)
+    summary = train_run(
+        cfg, args.out, progress=not args.no_progress, checkpoint_every=args.checkpoint_every
+    )
     print(
         f"trained {cfg.algo} on {cfg.map} ({cfg.world}) for {summary['episodes']} episodes, "
         f"{summary['env_steps']} steps in {summary['wall_s']:.1f}s; "

@@ -207,14 +207,19 @@ def fit(
     seed: int,
     on_episode: EpisodeHook | None = None,
     progress: bool = False,
-    start_episode: int = 0,
-    env_steps: int = 0,
+    rows: list[dict[str, Any]] | None = None,
     wall_offset: float = 0.0,
 ) -> list[dict[str, Any]]:
-    """Train `agent` for `episodes` episodes; one metrics row per episode."""
+    """Train `agent` up to `episodes` episodes; one metrics row per episode.
+
+    `rows` continues an interrupted run: its episodes are taken as done (the env's RNG must
+    already be where that run left it).
+    """
     from tqdm import tqdm
 
-    rows: list[dict[str, Any]] = []
+    rows = [] if rows is None else rows
+    start_episode = len(rows)
+    env_steps = rows[-1]["env_steps"] if rows else 0
     t0 = time.perf_counter() - wall_offset
     bar = tqdm(
         total=episodes, initial=start_episode, disable=not progress, desc=agent.algo, unit="ep"
@@ -245,13 +250,13 @@ def fit(
             "success": int(success),
             "collision": int(collision),
             "off_grid": off_grid,
-            "epsilon": stats.get("epsilon", math.nan),
-            "loss": stats.get("loss", math.nan),
+            "epsilon": _plain(stats.get("epsilon", math.nan)),
+            "loss": _plain(stats.get("loss", math.nan)),
             "wall_s": round(time.perf_counter() - t0, 4),
         }
         for key, value in stats.items():
             if key not in row:
-                row[key] = value
+                row[key] = _plain(value)
         rows.append(row)
         if on_episode is not None:
             on_episode(row)
@@ -264,6 +269,11 @@ def fit(
             )
     bar.close()
     return rows
+
+
+def _plain(value: Any) -> Any:
+    """Numpy scalars as Python numbers (checkpoints must load with weights_only=True)."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def metrics_csv(rows: list[dict[str, Any]]) -> str:
@@ -306,6 +316,17 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+CHECKPOINT = "checkpoint.pt"
+DEFAULT_CHECKPOINT_EVERY = 100
+"""Episodes between resume checkpoints (agent, optimizer, replay, RNGs, metrics so far)."""
+
+
+def partial_dir(out: str | Path) -> Path:
+    """The hidden sibling a run is written into until it is complete."""
+    out = Path(out)
+    return out.parent / f".{out.name}.partial"
+
+
 def prepare_out_dir(out: str | Path) -> Path:
     """Check that `out` can become a new run directory; returns its temp sibling to write into."""
     out = Path(out)
@@ -316,11 +337,18 @@ def prepare_out_dir(out: str | Path) -> Path:
             f"{out}: run directory already exists and is not empty (choose another --out)"
         )
     parent = out.parent if str(out.parent) else Path(".")
+    if parent.exists() and not parent.is_dir():
+        raise ValueError(f"{parent}: exists and is not a directory")
     if not parent.exists():
         parent.mkdir(parents=True, exist_ok=True)
     if not os.access(parent, os.W_OK):
         raise ValueError(f"{parent}: directory is not writable")
-    tmp = parent / f".{out.name}.partial"
+    tmp = partial_dir(out)
+    if (tmp / CHECKPOINT).is_file():
+        raise ValueError(
+            f"{out}: an interrupted run is waiting in {tmp}; continue it with "
+            f"`dronenav-mj train --resume {out}` or delete that folder"
+        )
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir()
@@ -328,41 +356,84 @@ def prepare_out_dir(out: str | Path) -> Path:
 
 
 def train_run(
-    cfg: RunConfig,
+    cfg: RunConfig | None,
     out: str | Path,
     progress: bool = True,
     on_episode: Callable[[dict[str, Any], Agent], None] | None = None,
+    resume: bool = False,
+    checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY,
 ) -> dict[str, Any]:
-    """Train as `cfg` says and write config.json, metrics.csv, agent.pt, summary.json into `out`."""
+    """Train as `cfg` says and write config.json, metrics.csv, agent.pt, summary.json into `out`.
+
+    The run lives in a hidden `.NAME.partial` sibling until it is complete, with a resume
+    checkpoint every `checkpoint_every` episodes; `resume=True` continues it from there (the
+    saved config wins) and ends with the same metrics and policy as an uninterrupted run.
+    """
     from dronenav_mj import __version__
+    from dronenav_mj.agents.base import load_checkpoint
     from dronenav_mj.agents.registry import make_agent
 
+    out = Path(out)
+    tmp = partial_dir(out)
+    if resume:
+        if (out / "agent.pt").is_file():
+            raise ValueError(f"{out}: training already finished; nothing to resume")
+        if not (tmp / CHECKPOINT).is_file():
+            raise ValueError(f"{out}: no interrupted run to resume ({tmp / CHECKPOINT} not found)")
+        cfg = load_run_config(tmp)
+    assert cfg is not None
     cfg.validate()
     grid = load_map(cfg.map, cfg.start, cfg.goal)
     env = env_from_config(cfg)
-    spec = EnvSpec.of_env(env)
-    agent = make_agent(cfg.algo, spec, cfg.agent, seed=cfg.seed)
-    out = Path(out)
-    tmp = prepare_out_dir(out)
+    agent = make_agent(cfg.algo, EnvSpec.of_env(env), cfg.agent, seed=cfg.seed)
+    rows: list[dict[str, Any]] = []
+    wall_offset = 0.0
+    if resume:
+        state = load_checkpoint(tmp / CHECKPOINT)
+        agent.load_state_dict(state["agent"])
+        rows = [dict(r) for r in state["rows"]]
+        wall_offset = float(state["wall_s"])
+        generator = np.random.Generator(np.random.PCG64())
+        generator.bit_generator.state = state["env_rng"]
+        env.unwrapped.np_random = generator
+    else:
+        tmp = prepare_out_dir(out)
     try:
-        config = cfg.to_dict()
-        config["agent_config"] = asdict(agent.config)
-        config["map_text"] = grid.to_text()
-        config["version"] = __version__
-        write_json(tmp / "config.json", config)
+        if not resume:
+            config = cfg.to_dict()
+            config["agent_config"] = asdict(agent.config)
+            config["map_text"] = grid.to_text()
+            config["version"] = __version__
+            write_json(tmp / "config.json", config)
+
+        def hook(row: dict[str, Any]) -> None:
+            if on_episode is not None:
+                on_episode(row, agent)
+            episode = row["episode"]
+            if checkpoint_every and episode % checkpoint_every == 0 and episode < cfg.episodes:
+                payload = {
+                    "algo": agent.algo,
+                    "agent": agent.state_dict(full=True),
+                    "rows": rows,
+                    "env_rng": env.unwrapped.np_random.bit_generator.state,
+                    "wall_s": row["wall_s"],
+                }
+                save_checkpoint(tmp / CHECKPOINT, payload)
+
         t0 = time.perf_counter()
-        hook = (lambda row: on_episode(row, agent)) if on_episode else None
-        rows = fit(agent, env, cfg.episodes, cfg.seed, on_episode=hook, progress=progress)
-        wall = time.perf_counter() - t0
+        fit(agent, env, cfg.episodes, cfg.seed, hook, progress, rows, wall_offset)
+        wall = time.perf_counter() - t0 + wall_offset
         atomic_write_bytes(tmp / "metrics.csv", metrics_csv(rows).encode())
         save_checkpoint(tmp / "agent.pt", agent.state_dict())
         summary = training_summary(rows, wall)
         write_json(tmp / "summary.json", summary)
+        (tmp / CHECKPOINT).unlink(missing_ok=True)
         if out.is_dir():
             out.rmdir()
         os.replace(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+    except Exception:
+        if not (tmp / CHECKPOINT).is_file():
+            shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
         env.close()

@@ -15,7 +15,11 @@ TINY = "...G\n.#..\n....\nS...\n"
 
 def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "dronenav_mj", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+        [sys.executable, "-m", "dronenav_mj", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=300,
     )
 
 
@@ -28,19 +32,57 @@ def tiny_map(tmp_path: Path) -> Path:
 
 def test_train_eval_round_trip(tmp_path: Path, tiny_map: Path, capsys):
     out = tmp_path / "run"
-    rc = main(["train", "--algo", "qlearning", "--map", str(tiny_map), "--episodes", "300",
-               "--seed", "1", "--out", str(out), "--no-progress", "--set", "alpha=0.5"])
+    rc = main(
+        [
+            "train",
+            "--algo",
+            "qlearning",
+            "--map",
+            str(tiny_map),
+            "--episodes",
+            "300",
+            "--seed",
+            "1",
+            "--out",
+            str(out),
+            "--no-progress",
+            "--set",
+            "alpha=0.5",
+        ]
+    )
     assert rc == 0
-    assert {p.name for p in out.iterdir()} == {"config.json", "metrics.csv", "agent.pt", "summary.json"}
+    assert {p.name for p in out.iterdir()} == {
+        "config.json",
+        "metrics.csv",
+        "agent.pt",
+        "summary.json",
+    }
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert len(rows) == 300
-    assert list(rows[0]) [:10] == ["episode", "env_steps", "return", "length", "success",
-                                   "collision", "off_grid", "epsilon", "loss", "wall_s"]
+    assert list(rows[0])[:10] == [
+        "episode",
+        "env_steps",
+        "return",
+        "length",
+        "success",
+        "collision",
+        "off_grid",
+        "epsilon",
+        "loss",
+        "wall_s",
+    ]
     config = json.loads((out / "config.json").read_text())
     assert config["agent_config"]["alpha"] == 0.5 and config["map_text"] == TINY
     assert main(["eval", str(out), "--episodes", "2"]) == 0
     result = json.loads((out / "eval.json").read_text())
-    for key in ("success_rate", "collision_rate", "timeout_rate", "mean_return", "mean_length", "path_ratio"):
+    for key in (
+        "success_rate",
+        "collision_rate",
+        "timeout_rate",
+        "mean_return",
+        "mean_length",
+        "path_ratio",
+    ):
         assert key in result
     assert result["success_rate"] == 1.0 and result["path_ratio"] == 1.0
     assert "success_rate" in capsys.readouterr().out
@@ -48,7 +90,9 @@ def test_train_eval_round_trip(tmp_path: Path, tiny_map: Path, capsys):
 
 def test_train_from_toml_config(tmp_path: Path, tiny_map: Path):
     cfg = tmp_path / "run.toml"
-    cfg.write_text(f'algo = "qlearning"\nmap = "{tiny_map}"\nepisodes = 50\nseed = 2\n[agent]\nalpha = 0.3\n[reward]\nstep = -0.2\n')
+    cfg.write_text(
+        f'algo = "qlearning"\nmap = "{tiny_map}"\nepisodes = 50\nseed = 2\n[agent]\nalpha = 0.3\n[reward]\nstep = -0.2\n'
+    )
     out = tmp_path / "run"
     assert main(["train", "--config", str(cfg), "--out", str(out), "--no-progress"]) == 0
     config = json.loads((out / "config.json").read_text())
@@ -92,7 +136,12 @@ def test_user_errors_are_one_line_exit_2(tmp_path: Path, args, fragment):
 
 def test_corrupt_agent_is_a_clear_error(tmp_path: Path, tiny_map: Path):
     out = tmp_path / "run"
-    assert main(["train", "--map", str(tiny_map), "--episodes", "5", "--out", str(out), "--no-progress"]) == 0
+    assert (
+        main(
+            ["train", "--map", str(tiny_map), "--episodes", "5", "--out", str(out), "--no-progress"]
+        )
+        == 0
+    )
     (out / "agent.pt").write_bytes(b"not a checkpoint at all")
     proc = run("eval", str(out))
     assert proc.returncode == 2 and "agent.pt" in proc.stderr and "Traceback" not in proc.stderr

@@ -11,8 +11,15 @@ from dronenav_mj.experiments.reproduce import PROFILES, build_trials, reproduce
 from dronenav_mj.experiments.runner import learning_curve
 
 TEST_PROFILE = replace(
-    PROFILES["tiny"], name="test", episodes=15, eval_every=5, heldout=2, other_maps=(),
-    random_maps=0, physics_episodes=2, physics_eval_steps=4,
+    PROFILES["tiny"],
+    name="test",
+    episodes=15,
+    eval_every=5,
+    heldout=2,
+    other_maps=(),
+    random_maps=0,
+    physics_episodes=2,
+    physics_eval_steps=4,
 )
 
 
@@ -34,7 +41,13 @@ def test_verdict_inconclusive_when_overlapping():
 
 
 def test_learning_curve_solved_means_every_later_evaluation_succeeds():
-    evals = [(10, 100, 0.1, False), (20, 200, 0.2, True), (30, 300, 0.3, False), (40, 400, 0.4, True), (50, 500, 0.5, True)]
+    evals = [
+        (10, 100, 0.1, False),
+        (20, 200, 0.2, True),
+        (30, 300, 0.3, False),
+        (40, 400, 0.4, True),
+        (50, 500, 0.5, True),
+    ]
     curve = learning_curve(evals)
     assert curve["episodes_to_solve"] == 40 and curve["steps_to_solve"] == 400
     assert learning_curve([(10, 1, 0.1, False)])["solved"] is False
@@ -42,10 +55,15 @@ def test_learning_curve_solved_means_every_later_evaluation_succeeds():
 
 def test_trials_are_equal_terms():
     trials = build_trials(PROFILES["quick"])
-    main = [t for t in trials if t.tags["group"] == "main" and t.tags["algo"] in ("qlearning", "dqn")]
+    main = [
+        t for t in trials if t.tags["group"] == "main" and t.tags["algo"] in ("qlearning", "dqn")
+    ]
     budgets = {(t.run["episodes"], t.run["map"]) for t in main}
     assert len(budgets) == 1
-    seeds = {a: sorted(t.tags["seed"] for t in main if t.tags["algo"] == a and t.tags["obs"] == "paper") for a in ("qlearning", "dqn")}
+    seeds = {
+        a: sorted(t.tags["seed"] for t in main if t.tags["algo"] == a and t.tags["obs"] == "paper")
+        for a in ("qlearning", "dqn")
+    }
     assert seeds["qlearning"] == seeds["dqn"] == [0, 1, 2]
     fair = [t for t in trials if t.tags["group"] == "fair"]
     heldout = {tuple(map(tuple, p)) for p in fair[0].evals[0].pairs}
@@ -71,7 +89,14 @@ def test_tiny_reproduce_writes_every_file(tiny_runs):
     assert results["errors"] == []
     assert set(results["tables"]) == {"main", "fair", "random_maps", "physics", "family"}
     for obs in ("paper", "relative"):
-        assert set(results["claims"][obs]) == {"convergence", "reward", "collisions", "paths", "generalization", "variance"}
+        assert set(results["claims"][obs]) == {
+            "convergence",
+            "reward",
+            "collisions",
+            "paths",
+            "generalization",
+            "variance",
+        }
         for claim in results["claims"][obs].values():
             assert claim["verdict"] in (HOLDS, DOES_NOT_HOLD, INCONCLUSIVE)
     trial = results["trials"][0]

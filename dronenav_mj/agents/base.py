@@ -97,10 +97,17 @@ class CheckpointError(ValueError):
     """A checkpoint file that cannot be used (missing, corrupt, incompatible)."""
 
 
+def _umask_mode() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write a file via a temp file in the same folder and a rename."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.chmod(tmp, _umask_mode())
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -118,6 +125,7 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, _umask_mode())
     try:
         torch.save(payload, tmp)
         os.replace(tmp, path)
@@ -202,3 +210,40 @@ def coerce(value: Any, default: Any, where: str) -> Any:
     if kind is str and not isinstance(value, str):
         raise ValueError(f"{where}: expected a string, got {value!r}")
     return value
+
+
+# ---------------------------------------------------------------- helpers shared by the agents
+
+
+def config_to_dict(config: Any) -> dict[str, Any]:
+    """A config dataclass as a checkpoint-safe dict (tuples become lists)."""
+    return {
+        f.name: list(v) if isinstance(v := getattr(config, f.name), tuple) else v
+        for f in fields(config)
+    }
+
+
+def check_spec(saved: Any, spec: EnvSpec, same_cells: bool = False) -> None:
+    """CheckpointError unless a checkpoint's spec dict fits `spec` (and its cell features)."""
+    try:
+        other = EnvSpec.from_dict(saved)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"checkpoint has no valid env spec ({exc})") from None
+    if other.obs_dim != spec.obs_dim:
+        raise CheckpointError(f"checkpoint is for obs size {other.obs_dim}, env has {spec.obs_dim}")
+    if other.n_actions != spec.n_actions:
+        raise CheckpointError(
+            f"checkpoint is for {other.n_actions} actions, env has {spec.n_actions}"
+        )
+    if same_cells and (other.obs_mode, other.obs_scale) != (spec.obs_mode, spec.obs_scale):
+        raise CheckpointError(
+            f"checkpoint is for obs_mode {other.obs_mode!r} on a {other.map_size}x{other.map_size}"
+            f" map, env has {spec.obs_mode!r} on {spec.map_size}x{spec.map_size}"
+        )
+
+
+def linear_schedule(start: float, end: float, duration: int, t: int) -> float:
+    """`start` moving linearly to `end` over `duration` ticks, then `end`."""
+    if duration <= 0 or t >= duration:
+        return end
+    return start + (end - start) * (t / duration)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -143,40 +144,58 @@ def _train_and_evaluate(trial: Trial, run_dir: Path) -> dict[str, Any]:
 def _train_ours(
     cfg: Any, run_dir: Path, eval_every: int, curve_pairs: list | None
 ) -> tuple[Callable, dict, dict]:
-    """Train with train.train_run; greedy evaluation every `eval_every` episodes on a separate env."""
+    """Train with train.train_run (resuming an interrupted run); greedy evaluation every
+    `eval_every` episodes on a separate env, logged as the `greedy_success` metrics column."""
     from dronenav_mj.agents.registry import load_agent
     from dronenav_mj.evaluate import agent_policy, evaluate
-    from dronenav_mj.train import env_from_config, train_run
+    from dronenav_mj.train import CHECKPOINT, env_from_config, partial_dir, train_run
 
-    points: list[tuple[int, int, float, bool]] = []
     eval_env = env_from_config(cfg, start_goal="fixed") if eval_every else None
     pairs = [(tuple(s), tuple(g)) for s, g in curve_pairs] if curve_pairs else None
 
     def on_episode(row: dict[str, Any], agent: Any) -> None:
+        row["greedy_success"] = math.nan
         if row["episode"] % eval_every == 0:
             res = evaluate(eval_env, agent_policy(agent), len(pairs) if pairs else 1, 0, pairs)
-            points.append(
-                (row["episode"], row["env_steps"], row["wall_s"], res["success_rate"] == 1.0)
+            row["greedy_success"] = float(res["success_rate"] == 1.0)
+
+    try:
+        if not (run_dir / "agent.pt").is_file():
+            if run_dir.exists():
+                shutil.rmtree(run_dir)
+            resume = (partial_dir(run_dir) / CHECKPOINT).is_file()
+            train_run(
+                None if resume else cfg,
+                run_dir,
+                progress=False,
+                on_episode=on_episode if eval_every else None,
+                resume=resume,
             )
-
-    if run_dir.exists() and not (run_dir / "agent.pt").is_file():
-        shutil.rmtree(run_dir)
-    if not run_dir.exists():
-        summary = train_run(
-            cfg, run_dir, progress=False, on_episode=on_episode if eval_every else None
-        )
-        curve = learning_curve(points)
-        from dronenav_mj.train import write_json
-
-        write_json(run_dir / "curve.json", curve)
-    else:  # training finished earlier, evaluation did not
-        summary = json.loads((run_dir / "summary.json").read_text())
-        curve_path = run_dir / "curve.json"
-        curve = json.loads(curve_path.read_text()) if curve_path.is_file() else learning_curve([])
-    if eval_env is not None:
-        eval_env.close()
+    finally:
+        if eval_env is not None:
+            eval_env.close()
+    summary = json.loads((run_dir / "summary.json").read_text())
+    curve = learning_curve(_curve_points(run_dir / "metrics.csv"))
     agent = load_agent(run_dir / "agent.pt")
     return (lambda env: agent_policy(agent)), summary, curve
+
+
+def _curve_points(metrics: Path) -> list[tuple[int, int, float, bool]]:
+    """(episode, env_steps, wall_s, solved) of every periodic greedy evaluation in metrics.csv."""
+    points = []
+    with metrics.open() as fh:
+        for row in csv.DictReader(fh):
+            value = row.get("greedy_success", "")
+            if value not in ("", "nan"):
+                points.append(
+                    (
+                        int(row["episode"]),
+                        int(row["env_steps"]),
+                        float(row["wall_s"]),
+                        float(value) == 1.0,
+                    )
+                )
+    return points
 
 
 def _evaluate(cfg: Any, spec: EvalSpec, policy_factory: Callable) -> dict[str, Any]:
