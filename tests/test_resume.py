@@ -8,7 +8,6 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from dronenav_mj.agents.registry import load_agent
@@ -127,4 +126,3 @@ def test_fresh_train_refuses_to_clobber_an_interrupted_run(tmp_path: Path):
         text=True,
     )
     assert proc.returncode == 2 and "no interrupted run" in proc.stderr
-    assert np.isfinite(1.0)
