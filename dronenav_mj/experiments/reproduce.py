@@ -160,6 +160,7 @@ def build_trials(profile: Profile) -> list[Trial]:
                 episodes=profile.physics_episodes,
                 seed=s,
                 obs_mode="paper",
+                agent={"epsilon_decay_episodes": str(max(1, profile.physics_episodes // 2))},
             )
             evals = [
                 EvalSpec("train_pair"),
