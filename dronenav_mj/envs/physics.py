@@ -81,6 +81,19 @@ def _check_scalar(name: str, value: object, upper: float | None = None) -> float
     return float(value)
 
 
+def _check_camera(model: mujoco.MjModel, camera: object) -> str | int:
+    """The camera name or id if the scene has it (-1 is MuJoCo's free camera), else ValueError."""
+    if isinstance(camera, str):
+        if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera) >= 0:
+            return camera
+    elif isinstance(camera, (int, np.integer)) and not isinstance(camera, bool):
+        if -1 <= camera < model.ncam:
+            return int(camera)
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_CAMERA, i) for i in range(model.ncam)]
+    known = ", ".join(n for n in names if n) or "none"
+    raise ValueError(f"unknown render_camera {camera!r} (this scene has: {known})")
+
+
 class QuadNavEnv(gym.Env):
     """Grid navigation flown by a quadrotor in MuJoCo: Discrete(4) actions, the MDP of mdp.py."""
 
@@ -130,7 +143,6 @@ class QuadNavEnv(gym.Env):
         self.max_episode_steps = self.task.max_episode_steps
         self.render_mode = render_mode
         self.render_width, self.render_height = render_width, render_height
-        self.render_camera = render_camera
         self.action_space = mdp.action_space()
         self.observation_space = self.task.observation_space
 
@@ -139,6 +151,7 @@ class QuadNavEnv(gym.Env):
         self.altitude = self.scene.config.altitude
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
+        self.render_camera = _check_camera(self.model, render_camera)
         self.control_dt = CONTROL_SUBSTEPS * self.model.opt.timestep
         self.max_ticks = max(1, round(self.max_action_time / self.control_dt))
         if self.max_action_time < self.control_dt:
