@@ -59,9 +59,17 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (no usage dump), exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse tree of every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="dronenav-mj", description="Drone navigation benchmark: grid world and MuJoCo physics."
     )
     sub = parser.add_subparsers(dest="command", required=True)
@@ -227,20 +235,40 @@ def run_config_from_args(args: argparse.Namespace) -> Any:
         "start": args.start,
         "goal": args.goal,
     }
+    if args.config is not None:
+        try:
+            _check_run_config(_apply(RunConfig(), values))
+        except ValueError as exc:
+            raise UserError(f"{args.config}: {exc}") from None
     values.update({k: v for k, v in flag_map.items() if v is not None})
-    for key, value in values.items():
-        if key in ("start", "goal") and value is not None:
-            value = tuple(value)
-        setattr(cfg, key, value)
-    for key, expected in (("episodes", int), ("seed", int), ("algo", str), ("map", str)):
-        value = getattr(cfg, key)
-        if isinstance(value, bool) or not isinstance(value, expected):
-            raise UserError(f"{key} must be {expected.__name__}, got {value!r}")
+    cfg = _apply(cfg, values)
     agent, reward, env = split_overrides(args.overrides, cfg.world)
     cfg.agent = {**cfg.agent, **agent}
     cfg.reward = {**cfg.reward, **reward}
     cfg.env = {**cfg.env, **env}
+    _check_run_config(cfg)
     return cfg
+
+
+def _apply(cfg: Any, values: dict[str, Any]) -> Any:
+    for key, value in values.items():
+        if key in ("start", "goal") and value is not None:
+            value = tuple(value)
+        setattr(cfg, key, value)
+    return cfg
+
+
+def _check_run_config(cfg: Any) -> None:
+    """ValueError naming the first bad value of a run config (types, ranges, agent keys)."""
+    from dronenav_mj.agents.registry import agent_config
+
+    for key, expected in (("episodes", int), ("seed", int), ("algo", str), ("map", str)):
+        value = getattr(cfg, key)
+        if isinstance(value, bool) or not isinstance(value, expected):
+            raise ValueError(f"{key} must be {expected.__name__}, got {value!r}")
+    cfg.validate()
+    if cfg.algo != "sb3-dqn":
+        agent_config(cfg.algo, cfg.agent)
 
 
 def cmd_train(args: argparse.Namespace) -> int:

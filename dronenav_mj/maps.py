@@ -428,7 +428,8 @@ def load_map(
         try:
             grid = grid.with_start_goal(start, goal)
         except ValueError as exc:
-            raise ValueError(f"{spec}: {exc}") from None
+            where = (grid.name or "map") if isinstance(spec, GridMap) else spec
+            raise ValueError(f"{where}: {exc}") from None
     return grid
 
 
@@ -440,7 +441,10 @@ def _random_from_spec(spec: str) -> GridMap:
         n, density, seed = int(parts[1]), float(parts[2]), int(parts[3])
     except ValueError:
         raise ValueError(f"random map spec must be random:N:DENSITY:SEED, got {spec!r}") from None
-    return random_map(n, density, seed)
+    try:
+        return random_map(n, density, seed)
+    except ValueError as exc:
+        raise ValueError(f"{spec}: {exc}") from None
 
 
 def _load_file(path: Path, start: Cell | None, goal: Cell | None) -> GridMap:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from gymnasium import spaces
 
-from dronenav_mj.maps import NEIGHBOURS, Cell, GridMap
+from dronenav_mj.maps import NEIGHBOURS, Cell, GridMap, _as_cell
 
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
 ACTION_NAMES = ("up", "down", "left", "right")
@@ -295,8 +295,8 @@ class NavTask:
             start, goal = self._random_pair(rng)
         else:
             start, goal = self.grid.start, self.grid.goal
-        start = tuple(options.get("start", start))  # type: ignore[assignment]
-        goal = tuple(options.get("goal", goal))  # type: ignore[assignment]
+        start = _as_cell(options.get("start", start), "reset option start")
+        goal = _as_cell(options.get("goal", goal), "reset option goal")
         if "start" in options or "goal" in options:
             self.grid.check_pair(start, goal)
         return start, goal

@@ -33,6 +33,8 @@ class GridNavEnv(gym.Env):
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r} (choose from rgb_array, ansi)")
+        if isinstance(cell_pixels, bool) or not isinstance(cell_pixels, int) or cell_pixels < 1:
+            raise ValueError(f"cell_pixels must be a positive integer, got {cell_pixels!r}")
         self.task = mdp.NavTask(
             map,
             obs_mode,
