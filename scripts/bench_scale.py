@@ -1,4 +1,4 @@
-"""Scaling benchmarks: env steps/s of the vectorized grid world against the single GridNavEnv.
+"""Scaling benchmarks: the vectorized grid world and the batched physics world vs their single envs.
 
     .venv/bin/python scripts/bench_scale.py [--seconds S] [--json FILE] [--sections NAME ...]
 
@@ -7,6 +7,11 @@ it runs into one result (printed, and written with --json). Env steps = B × vec
 actions are generated before timing, so the policy costs nothing. Figures are wall-clock rates
 (best of three repeats); the `_cpu_` twins divide by this process's CPU time instead, which stays
 meaningful when other jobs share the cores.
+
+Section `batched_physics`: physics steps/s (summed over the copies: every copy's
+`info["physics_steps"]`) of QuadNavVectorEnv(B) on paper10 under random actions against one
+QuadNavEnv under the same policy, and against raw `mj_step` (5 substeps per call, constant hover
+controls) on the vector env's own batch models in this thread: the ceiling for the batch.
 """
 
 from __future__ import annotations
@@ -23,6 +28,8 @@ from dronenav_mj.envs.grid import GridNavEnv
 from dronenav_mj.envs.grid_vector import GridNavVectorEnv
 
 VECTOR_SIZES = (1, 64, 4096)
+PHYSICS_SIZES = (8, 32, 64)
+PHYSICS_MAP = "paper10"
 
 
 def _timed(run_chunk: Callable[[], int], seconds: float, repeats: int = 3) -> tuple[float, float]:
@@ -111,8 +118,113 @@ def print_vector_grid(result: dict) -> None:
     print(f"goal >= 10 M env steps/s at B={big}: {goal}")
 
 
+def batched_physics_rate(num_envs: int, seconds: float, map: str = PHYSICS_MAP) -> tuple:
+    """Physics steps/s (wall, CPU) of QuadNavVectorEnv(num_envs) under random actions."""
+    from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
+
+    env = QuadNavVectorEnv(num_envs, map)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+
+    def run_chunk() -> int:
+        _, _, _, _, info = env.step(rng.integers(0, 4, size=num_envs))
+        return int(info["physics_steps"].sum())
+
+    return _timed(run_chunk, seconds)
+
+
+def single_physics_rate(seconds: float, map: str = PHYSICS_MAP) -> tuple[float, float]:
+    """Physics steps/s (wall, CPU) of one QuadNavEnv under random actions, resetting at the end."""
+    from dronenav_mj.envs.physics import QuadNavEnv
+
+    env = QuadNavEnv(map)
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, 4, size=16).tolist()
+
+    def run_chunk() -> int:
+        steps = 0
+        for a in actions:
+            _, _, terminated, truncated, info = env.step(a)
+            steps += info["physics_steps"]
+            if terminated or truncated:
+                env.reset()
+        return steps
+
+    return _timed(run_chunk, seconds)
+
+
+def raw_mj_step_rate(num_envs: int, seconds: float, map: str = PHYSICS_MAP) -> tuple:
+    """Drone physics steps/s (wall, CPU) of bare mj_step on QuadNavVectorEnv(num_envs)'s models."""
+    import mujoco
+
+    from dronenav_mj.envs.physics_vector import CONTROL_SUBSTEPS, QuadNavVectorEnv
+
+    env = QuadNavVectorEnv(num_envs, map)
+    env.reset(seed=0)
+    models = env.batch_models
+    for model, data in models:  # every world's drone hovering at the start cell
+        data.qpos[:] = np.tile(env.qpos[0], model.nu // 4)
+        data.qvel[:] = 0.0
+        data.ctrl[:] = np.tile(env.controller.hover_forces(), model.nu // 4)
+    drones = sum(model.nu // 4 for model, _ in models)
+    ticks = 20
+
+    def run_chunk() -> int:
+        for _ in range(ticks):
+            for model, data in models:
+                mujoco.mj_step(model, data, CONTROL_SUBSTEPS)
+        return ticks * CONTROL_SUBSTEPS * drones
+
+    return _timed(run_chunk, seconds)
+
+
+def bench_batched_physics(seconds: float = 1.0, sizes: tuple[int, ...] = PHYSICS_SIZES) -> dict:
+    """QuadNavVectorEnv physics steps/s per B vs one QuadNavEnv and vs raw mj_step."""
+    single, single_cpu = single_physics_rate(seconds)
+    batched, batched_cpu, raw, raw_cpu = {}, {}, {}, {}
+    for b in sizes:
+        batched[str(b)], batched_cpu[str(b)] = batched_physics_rate(b, seconds)
+        raw[str(b)], raw_cpu[str(b)] = raw_mj_step_rate(b, seconds)
+    return {
+        "physics_map": PHYSICS_MAP,
+        "batched_physics_B": list(sizes),
+        "single_physics_steps_per_s": single,
+        "batched_physics_steps_per_s": batched,
+        "raw_mj_step_per_s": raw,
+        "single_physics_cpu_steps_per_s": single_cpu,
+        "batched_physics_cpu_steps_per_s": batched_cpu,
+        "raw_mj_step_cpu_per_s": raw_cpu,
+    }
+
+
+def print_batched_physics(result: dict) -> None:
+    """The batched-physics table: physics steps/s (wall and CPU), vs the single env and raw."""
+    single, single_cpu = (
+        result["single_physics_steps_per_s"],
+        result["single_physics_cpu_steps_per_s"],
+    )
+    print(
+        f"{result['physics_map'] + ', physics steps/s':<30} {'wall':>12} {'CPU':>12} "
+        f"{'CPU vs single':>14} {'CPU vs raw':>11}"
+    )
+    print(f"{'QuadNavEnv (single)':<30} {single:>12,.0f} {single_cpu:>12,.0f} {1.0:>13.2f}x")
+    for b, rate in result["batched_physics_steps_per_s"].items():
+        cpu = result["batched_physics_cpu_steps_per_s"][b]
+        raw = result["raw_mj_step_cpu_per_s"][b]
+        print(
+            f"{f'QuadNavVectorEnv B={b}':<30} {rate:>12,.0f} {cpu:>12,.0f} "
+            f"{cpu / single_cpu:>13.2f}x {cpu / raw:>10.2f}x"
+        )
+    for b, rate in result["raw_mj_step_per_s"].items():
+        cpu = result["raw_mj_step_cpu_per_s"][b]
+        print(
+            f"{f'raw mj_step, B={b} models':<30} {rate:>12,.0f} {cpu:>12,.0f} {cpu / single_cpu:>13.2f}x"
+        )
+
+
 SECTIONS: dict[str, tuple[Callable[[float], dict], Callable[[dict], None]]] = {
     "vector_grid": (lambda seconds: bench_vector_grid(seconds), print_vector_grid),
+    "batched_physics": (lambda seconds: bench_batched_physics(seconds), print_batched_physics),
 }
 """Section name -> (run returning figures, print of those figures)."""
 

@@ -3,7 +3,7 @@
 from dronenav_mj.envs.grid import GridNavEnv
 from dronenav_mj.envs.grid_vector import GridNavVectorEnv
 
-__all__ = ["GridNavEnv", "GridNavVectorEnv", "QuadNavEnv"]
+__all__ = ["GridNavEnv", "GridNavVectorEnv", "QuadNavEnv", "QuadNavVectorEnv"]
 
 
 def __getattr__(name: str) -> object:
@@ -12,4 +12,8 @@ def __getattr__(name: str) -> object:
         from dronenav_mj.envs.physics import QuadNavEnv
 
         return QuadNavEnv
+    if name == "QuadNavVectorEnv":
+        from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
+
+        return QuadNavVectorEnv
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

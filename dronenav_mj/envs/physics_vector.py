@@ -1,0 +1,937 @@
+"""QuadNavVectorEnv: B copies of QuadNavEnv flown together, one mj_step for many drones.
+
+Same MDP as QuadNavEnv (rewards, observations, info, time limit and start/goal all from
+`dronenav_mj.mdp`), same physics: every copy's drone flies in its own world of a batch model
+(`sim.batch_scene`: up to `worlds_per_model` collision-separated copies of the map in one MjModel,
+at the single env's coordinates) under the vectorized controller of `sim.batch_control`, which
+is the scalar law bit for bit. A copy reproduces a QuadNavEnv given the same actions exactly
+(positions, observations, rewards, flags, cells, every info value), with disturbances too under
+the seeding contract below. Only the drone state after a step that ends in a contact can differ
+in the last bits (about 1e-15, from the contact solver), and no output of that step shows it.
+
+**Stepping.** A vector step gives every copy its grid action at once and runs the 100 Hz loop:
+one array pass of the controller for all flying drones, then `mj_step(..., nstep=5)` on each
+batch model that holds one. A copy's action ends, exactly as in QuadNavEnv, when it has settled,
+touched something, tilted past 80° or reached `max_action_time`; from then on it must not fly, so
+its state (qpos, qvel, warm start, controller integral, gust) is saved and it leaves the stepped
+slots: the copies still flying are packed into the lowest slots (a slot is only a place to
+simulate: all worlds are identical), and a batch model with no flying copy is not stepped at all.
+The vector step returns when every copy's action has ended. A copy's state lives in arrays of
+this env between steps and is loaded into a slot for each flight, so nothing a neighbour does
+reaches it. Collisions are read per world: a contact of a copy's drone geom with anything (its
+world's pillars or the floor; other worlds are masked off) ends its action; `collision_with` is
+the single env's geom name.
+
+**Physical failure** is per copy: a tilt beyond 80° or a bad state (NaN, infinite or beyond
+1e10, MuJoCo's test) ends the copy's action as truncated with `info["unstable"]`, and a bad state
+never reaches mj_step, because MuJoCo acts on a whole model: it resets all of it on a bad state
+(disabled in the batch models) and zeroes every motor when one control is NaN. A MuJoCo warning
+is charged to the copies of that model whose state went bad (to all its flying copies when none
+did), which stop at the next tick. QuadNavEnv instead lets MuJoCo reset its drone and flies on to
+the end of the action, so after such a failure only `physics_steps`, `action_time`, `sim_time` and
+`tracking_error` can differ; reward, flags, observation and cell are the same.
+
+**Autoreset** follows gymnasium 1.x as GridNavVectorEnv does: ``NEXT_STEP`` (default) resets a
+finished copy on the next `step`, which ignores its action and returns its first observation with
+reward 0; ``SAME_STEP`` resets it inside the finishing step and puts the last observation and step
+info in ``info["final_obs"]`` / ``info["final_info"]``; ``DISABLED`` leaves it to
+``reset(options={"reset_mask": ...})``. Info: one array per key with a boolean ``_key`` mask; the
+step keys of QuadNavEnv (`is_success`, `collision`, `off_grid`, `reward_outcome`,
+`reward_shaping`, `physics_steps`, `action_time`, `tracking_error`, `settled`, `min_clearance`,
+`unstable`, `collision_with`) for copies that stepped, `cell` (int (B, 2)), `distance` and
+`sim_time` for every copy, `goal` (int (B, 2)) for copies that were reset; `outcome` and
+`TimeLimit.truncated` are left out, as in GridNavVectorEnv.
+
+**Seeding contract.** Every copy has its own generator and draws from it exactly what QuadNavEnv
+draws from `np_random`, in the same order: the random start/goal pair, the episode's mass and
+inertia factors, wind direction and initial gust, the sensor noise of each observation and, per
+action, its sensor-noise and gust-increment arrays. ``reset(seed=s)`` gives copy i the generator
+of ``QuadNavEnv.reset(seed=s + i)`` (``seed`` may also be a list of B seeds or None per copy);
+autoresets continue a copy's stream as ``QuadNavEnv.reset()`` without a seed does. So copy i with
+its actions replays a QuadNavEnv seeded s + i and reset without a seed after every episode, the
+same contract as gymnasium's SyncVectorEnv over QuadNavEnvs. ``reset(seed=None)`` seeds copies
+that have no generator yet from fresh entropy. (`exclude_pairs`, which QuadNavEnv lacks, makes
+the random-pair sampler redraw excluded pairs, so those streams then differ.)
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Any
+
+import mujoco
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from dronenav_mj import mdp
+from dronenav_mj.envs.physics import (
+    CLEARANCE_WINDOW,
+    CONTROL_SUBSTEPS,
+    GUST_TIME,
+    MAX_TILT_DEG,
+    SETTLE_POSITION,
+    SETTLE_SPEED,
+    _check_scalar,
+)
+from dronenav_mj.maps import Cell, GridMap
+from dronenav_mj.sim.batch_control import BatchQuadController
+from dronenav_mj.sim.batch_scene import MAX_WORLDS, BatchScene, build_batch_scene
+from dronenav_mj.sim.control import ControlGains
+from dronenav_mj.sim.scene import SceneConfig, cell_centre
+
+DEFAULT_WORLDS_PER_MODEL = 8
+"""mj_step's cost per drone grows with the worlds in a model (site transmissions are O(nu·nv)),
+so copies are spread over several models of at most this many worlds (fastest at 4–8)."""
+BAD_VALUE = 1e10
+"""MuJoCo's mjMAXVAL: a state entry beyond it (or not finite) is a bad state."""
+
+STEP_KEYS: dict[str, Any] = {
+    "is_success": np.bool_,
+    "collision": np.bool_,
+    "off_grid": np.bool_,
+    "reward_outcome": np.float64,
+    "reward_shaping": np.float64,
+    "physics_steps": np.int64,
+    "action_time": np.float64,
+    "tracking_error": np.float64,
+    "settled": np.bool_,
+    "min_clearance": np.float64,
+    "unstable": np.bool_,
+    "collision_with": object,
+}
+"""Info keys of a copy that stepped, and their dtypes."""
+
+
+class _Slots:
+    """One batch model and its data, with (worlds, ...) views of every world's drone state."""
+
+    def __init__(self, model: mujoco.MjModel, worlds: int) -> None:
+        self.model = model
+        self.data = d = mujoco.MjData(model)
+        k = worlds
+        self.qpos = d.qpos.reshape(k, 7)
+        self.qvel = d.qvel.reshape(k, 6)
+        self.warm = d.qacc_warmstart.reshape(k, 6)
+        self.ctrl = d.ctrl.reshape(k, 4)
+        self.xfrc = d.xfrc_applied[1 : k + 1]
+        self.mass = model.body_mass[1 : k + 1]
+        self.inertia = model.body_inertia[1 : k + 1]
+        self.warnings = d.warning.number
+        self.warned = self.warnings.tobytes()
+
+
+class QuadNavVectorEnv(VectorEnv):
+    """B copies of QuadNavEnv in batch MuJoCo models, stepped together (see the module docstring)."""
+
+    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int,
+        map: GridMap | str | Path = "paper10",
+        obs_mode: str = "paper",
+        reward: mdp.RewardConfig | dict | None = None,
+        max_episode_steps: int | None = None,
+        start_goal: str = "fixed",
+        patch_size: int = mdp.DEFAULT_PATCH,
+        start: Cell | None = None,
+        goal: Cell | None = None,
+        *,
+        cell_size: float = 1.0,
+        altitude: float = 1.0,
+        max_action_time: float = 2.0,
+        wind: float = 0.0,
+        gust: float = 0.0,
+        mass_jitter: float = 0.0,
+        sensor_noise: float = 0.0,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        exclude_pairs: list[tuple[Cell, Cell]] | None = None,
+        gains: ControlGains | None = None,
+        worlds_per_model: int = DEFAULT_WORLDS_PER_MODEL,
+        render_mode: str | None = None,
+    ) -> None:
+        for name, value, upper in (
+            ("num_envs", num_envs, None),
+            ("worlds_per_model", worlds_per_model, MAX_WORLDS),
+        ):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+            if upper is not None and value > upper:
+                raise ValueError(f"{name} must be at most {upper}, got {value!r}")
+        if render_mode is not None:
+            raise ValueError("QuadNavVectorEnv does not render; use QuadNavEnv for frames")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            names = ", ".join(m.value for m in AutoresetMode)
+            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r} ({names})") from None
+        self.wind = _check_scalar("wind", wind)
+        self.gust = _check_scalar("gust", gust)
+        self.mass_jitter = _check_scalar("mass_jitter", mass_jitter, upper=1.0)
+        self.sensor_noise = _check_scalar("sensor_noise", sensor_noise)
+        self.max_action_time = _check_scalar("max_action_time", max_action_time)
+        if gains is not None and not isinstance(gains, ControlGains):
+            raise ValueError(f"gains must be a ControlGains, got {type(gains).__name__}")
+        self.task = mdp.NavTask(
+            map,
+            obs_mode,
+            reward,
+            max_episode_steps,
+            start_goal,
+            patch_size,
+            start,
+            goal,
+            exclude_pairs,
+        )
+        self.grid = self.task.grid
+        self.num_envs = b = int(num_envs)
+        self.obs_mode = obs_mode
+        self.max_episode_steps = self.task.max_episode_steps
+        self.render_mode = None
+        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
+        self.single_action_space = mdp.action_space()
+        self.action_space = batch_space(self.single_action_space, b)
+        self.single_observation_space = self.task.observation_space
+        self.observation_space = batch_space(self.single_observation_space, b)
+
+        # the copies are spread evenly over the fewest models of at most worlds_per_model worlds
+        n_models = -(-b // int(worlds_per_model))
+        self.worlds_per_model = k = -(-b // n_models)
+        cfg = SceneConfig(cell_size=cell_size, altitude=altitude)
+        self.scene: BatchScene = build_batch_scene(self.grid, k, cfg)
+        self.cell_size = cfg.cell_size
+        self.altitude = cfg.altitude
+        model = self.scene.model
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+        self._models = [self.scene.model] + [copy.deepcopy(model) for _ in range(n_models - 1)]
+        self._slots = [_Slots(m, k) for m in self._models]
+        self.control_dt = CONTROL_SUBSTEPS * model.opt.timestep
+        if self.max_action_time < self.control_dt:
+            raise ValueError(
+                f"max_action_time must be at least one controller tick ({self.control_dt} s), "
+                f"got {max_action_time!r}"
+            )
+        self.max_ticks = max(1, round(self.max_action_time / self.control_dt))
+        single = self.scene.single
+        self.controller = BatchQuadController(
+            single.model, single.drone_body, gains, self.control_dt
+        )
+        self._mass0 = float(single.model.body_mass[single.drone_body])
+        self._inertia0 = single.model.body_inertia[single.drone_body].copy()
+        self._hover_qpos = single.hover_qpos.copy()
+        self._hover_ctrl = single.hover_ctrl.copy()
+        park = self._hover_qpos.copy()
+        park[:3] = (*cell_centre(self.grid.start, self.cell_size), self.altitude)
+        self._park_qpos = park
+        self._pillar_radius = float(cfg.pillar_radius)  # type: ignore[arg-type]
+        self._pillar_xy = {
+            cell: cell_centre(cell, self.cell_size) for cell in single.pillar_cells.values()
+        }
+        self._near_pillars: dict[Cell, np.ndarray] = {}
+        s = self._slots[0].qpos.shape[0] * n_models
+        self._qbuf = np.empty((s, 7))
+        self._vbuf = np.empty((s, 6))
+        self._times = np.zeros(1)
+        """sim_time after n physics steps since reset: MuJoCo's repeated `time += timestep`."""
+
+        # per-copy state between steps
+        self._qpos = np.tile(self._park_qpos, (b, 1))
+        self._qvel = np.zeros((b, 6))
+        self._warm = np.zeros((b, 6))
+        self._integral = np.zeros(b)
+        self._wind = np.zeros((b, 2))
+        self._gust = np.zeros((b, 2))
+        self._mass = np.full(b, self._mass0)
+        self._inertia = np.tile(self._inertia0, (b, 1))
+        self._physics_steps = np.zeros(b, dtype=np.int64)
+        self._steps = np.zeros(b, dtype=np.int64)
+        self._cells: list[Cell] = [self.grid.start] * b
+        self._goals: list[Cell] = [self.grid.goal] * b
+        self._fresh: list[tuple[int, int] | None] = [None] * b
+        """Contact (single-scene geom ids) at a copy's reset pose, seen by its first tick."""
+        self._rngs: list[np.random.Generator | None] = [None] * b
+        self._flying = np.zeros(0, dtype=np.intp)
+        self._needs_reset = np.zeros(b, dtype=bool)
+        self._was_reset = False
+
+    # ------------------------------------------------------------ public state
+
+    @property
+    def cells(self) -> np.ndarray:
+        """Current cell (x, y) of every copy, shape (B, 2)."""
+        return np.array(self._cells, dtype=np.int64).reshape(self.num_envs, 2)
+
+    @property
+    def goals(self) -> np.ndarray:
+        """Current episode goal (x, y) of every copy, shape (B, 2)."""
+        return np.array(self._goals, dtype=np.int64).reshape(self.num_envs, 2)
+
+    @property
+    def positions(self) -> np.ndarray:
+        """Drone position (x, y, z) of every copy at the end of its last action, shape (B, 3)."""
+        return self._qpos[:, :3].copy()
+
+    @property
+    def qpos(self) -> np.ndarray:
+        """Free-joint qpos of every copy's drone, shape (B, 7) (a copy)."""
+        return self._qpos.copy()
+
+    @property
+    def batch_models(self) -> list[tuple[mujoco.MjModel, mujoco.MjData]]:
+        """The batch models and their data, `worlds_per_model` drones each (for benchmarks)."""
+        return [(slots.model, slots.data) for slots in self._slots]
+
+    @property
+    def obs_scale(self) -> np.ndarray:
+        """Factors turning observations into the integer cell features (tabular keys)."""
+        return self.task.obs_scale
+
+    # ------------------------------------------------------------ reset
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset all copies, or those of `options["reset_mask"]`; `start`/`goal` override pairs."""
+        b = self.num_envs
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        unknown = set(options) - {"start", "goal"}
+        if unknown:
+            raise ValueError(
+                f"unknown reset option {sorted(unknown)[0]!r} (known: start, goal, reset_mask)"
+            )
+        if mask is None:
+            idx = np.arange(b)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (b,) or mask.dtype != np.bool_:
+                raise ValueError(f"reset_mask must be a bool array of shape ({b},)")
+            idx = np.flatnonzero(mask)
+            if idx.size == 0:
+                raise ValueError("reset_mask must select at least one copy")
+        seeds = self._copy_seeds(seed)
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+        per_copy = {key: self._option_cells(options, key) for key in ("start", "goal")}
+        for i in idx.tolist():
+            if seeds is not None or self._rngs[i] is None:
+                self._rngs[i] = seeding.np_random(None if seeds is None else seeds[i])[0]
+        obs = np.zeros((b, *self.single_observation_space.shape), dtype=np.float32)
+        opts = [
+            {key: cells[i] for key, cells in per_copy.items() if cells is not None}
+            for i in idx.tolist()
+        ]
+        obs[idx] = self._reset_copies(idx, opts)
+        self._needs_reset[idx] = False
+        self._was_reset = True
+        is_reset = np.zeros(b, dtype=bool)
+        is_reset[idx] = True
+        return obs, self._reset_info(is_reset)
+
+    def _copy_seeds(self, seed: Any) -> list[int | None] | None:
+        """Per-copy seeds (seed + i for an int seed), or None when no seed was given."""
+        b = self.num_envs
+        if seed is None:
+            return None
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(b)]
+        if isinstance(seed, (list, tuple)) and len(seed) == b:
+            for s in seed:
+                if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
+                    raise ValueError(f"seeds must be integers or None, got {s!r}")
+            return [None if s is None else int(s) for s in seed]
+        raise ValueError(f"seed must be an integer, a list of {b} seeds or None, got {seed!r}")
+
+    def _option_cells(self, options: dict, key: str) -> list[Cell] | None:
+        """A start/goal option as one cell per copy (None if absent)."""
+        if key not in options:
+            return None
+        value = np.asarray(options[key])
+        b = self.num_envs
+        if value.dtype.kind not in "iu" or value.shape not in ((2,), (b, 2)):
+            raise ValueError(
+                f"reset option {key!r} must be an integer (x, y) or an array of shape ({b}, 2), "
+                f"got {options[key]!r}"
+            )
+        return [(int(x), int(y)) for x, y in np.broadcast_to(value, (b, 2))]
+
+    def _reset_copies(self, idx: np.ndarray, options: list[dict]) -> np.ndarray:
+        """New episodes for copies `idx`, each drawing from its own generator as QuadNavEnv does."""
+        rows = []
+        for i, opts in zip(idx.tolist(), options, strict=True):
+            rng = self._rngs[i]
+            assert rng is not None
+            cell, goal = self.task.sample_pair(rng, opts)
+            self._cells[i], self._goals[i] = cell, goal
+            self._steps[i] = 0
+            self._physics_steps[i] = 0
+            # QuadNavEnv._draw_episode: the same draws in the same order
+            if self.mass_jitter:
+                u = rng.uniform(-self.mass_jitter, self.mass_jitter, size=2)
+                self._mass[i] = self._mass0 * (1.0 + u[0])
+                self._inertia[i] = self._inertia0 * (1.0 + u[1])
+            if self.wind:
+                angle = rng.uniform(0.0, 2.0 * math.pi)
+                self._wind[i] = (self.wind * math.cos(angle), self.wind * math.sin(angle))
+            if self.gust:
+                self._gust[i] = rng.normal(0.0, self.gust, size=2).tolist()
+            # QuadNavEnv._place: hover at the cell centre, everything else zero
+            q = self._hover_qpos.copy()
+            q[:3] = (*cell_centre(cell, self.cell_size), self.altitude)
+            self._qpos[i] = q
+            self._qvel[i] = 0.0
+            self._warm[i] = 0.0
+            self._integral[i] = 0.0
+            pos = q[:3].tolist()
+            if self.sensor_noise:
+                noise = rng.normal(0.0, self.sensor_noise, size=3).tolist()
+                pos = [pos[0] + noise[0], pos[1] + noise[1], pos[2] + noise[2]]
+            rows.append(self._observe(i, cell, pos))
+        self._probe_contacts(idx)
+        return np.array(rows, dtype=np.float32).reshape(len(rows), -1)
+
+    def _probe_contacts(self, idx: np.ndarray) -> None:
+        """The contacts of the copies' reset poses (mj_forward in a scratch slot of model 0)."""
+        slots = self._slots[0]
+        k = slots.qpos.shape[0]
+        for lo in range(0, idx.size, k):
+            group = idx[lo : lo + k]
+            m = group.size
+            slots.qpos[:m] = self._qpos[group]
+            slots.qpos[m:] = self._park_qpos
+            slots.qvel[:] = 0.0
+            mujoco.mj_forward(slots.model, slots.data)
+            found = self._contacts(slots, m)
+            for j, i in enumerate(group.tolist()):
+                self._fresh[i] = found.get(j)
+
+    # ------------------------------------------------------------ step
+
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        """The actions as an intp array of shape (B,), or ValueError naming the bad value."""
+        a = np.asarray(actions)
+        b = self.num_envs
+        if a.shape != (b,):
+            if a.size != b or b != 1:
+                raise ValueError(f"actions must have shape ({b},), got {a.shape}")
+            a = a.reshape(1)
+        if a.dtype.kind not in "iu":
+            try:
+                ai = a.astype(np.intp)
+            except (TypeError, ValueError):
+                raise ValueError(f"actions must be integers in 0..3, got {a!r}") from None
+            if not np.array_equal(ai, a):
+                raise ValueError(f"actions must be integers in 0..3, got {a!r}")
+            a = ai
+        bad = (a < 0) | (a > 3)
+        if bad.any():
+            raise ValueError(f"actions must be integers in 0..3, got {a[bad][0]!r}")
+        return a.astype(np.intp)
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """One grid action per copy, flown together; finished copies reset per `autoreset_mode`."""
+        if not self._was_reset:
+            raise RuntimeError("call reset() before step()")
+        a = self._check_actions(actions)
+        b = self.num_envs
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._needs_reset.any():
+            i = int(np.argmax(self._needs_reset))
+            raise RuntimeError(
+                f"copy {i} finished its episode: reset it with options={{'reset_mask': ...}} "
+                "before stepping it (autoreset_mode=DISABLED)"
+            )
+        obs = np.zeros((b, *self.single_observation_space.shape), dtype=np.float32)
+        reward = np.zeros(b)
+        terminated = np.zeros(b, dtype=bool)
+        truncated = np.zeros(b, dtype=bool)
+        values = {key: np.zeros(b, dtype=dtype) for key, dtype in STEP_KEYS.items()}
+        values["collision_with"][:] = None
+        every = self._empty_every()
+        resetting = self._needs_reset.copy() if mode == AutoresetMode.NEXT_STEP else None
+        if resetting is not None and resetting.any():
+            idx = np.flatnonzero(resetting)
+            obs[idx] = self._reset_copies(idx, [{} for _ in idx])
+            self._fill_reset_every(every, idx)
+        stepped = ~resetting if resetting is not None else np.ones(b, dtype=bool)
+        fly = np.flatnonzero(stepped)
+        if fly.size:
+            outputs = (obs, reward, terminated, truncated, values, every)
+            self._step_copies(fly, a[fly], *outputs)
+        if mode == AutoresetMode.SAME_STEP:
+            done = terminated | truncated
+            if done.any():
+                info = self._same_step_reset(obs, values, every, done)
+                self._needs_reset[:] = False
+                return obs, reward, terminated, truncated, info
+        info: dict[str, Any] = _masked(values, stepped)
+        info.update(_masked(every, np.ones(b, dtype=bool)))
+        if resetting is not None and resetting.any():
+            info["goal"], info["_goal"] = self._goal_info(resetting)
+        self._needs_reset = terminated | truncated
+        return obs, reward, terminated, truncated, info
+
+    def _step_copies(
+        self,
+        fly: np.ndarray,
+        actions: np.ndarray,
+        obs: np.ndarray,
+        reward: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        values: dict[str, np.ndarray],
+        every: dict[str, np.ndarray],
+    ) -> None:
+        """Fly copies `fly`, then write their MDP steps (QuadNavEnv.step's, copy by copy) out."""
+        n = fly.size
+        target = np.empty((n, 3))
+        hold = np.zeros(n, dtype=bool)
+        befores: list[Cell] = []
+        for j, (i, act) in enumerate(zip(fly.tolist(), actions.tolist(), strict=True)):
+            before = self._cells[i]
+            dx, dy = mdp.MOVES[act]
+            nxt = (before[0] + dx, before[1] + dy)
+            hold[j] = not self.grid.in_bounds(nxt)
+            tx, ty = cell_centre(before if hold[j] else nxt, self.cell_size)
+            target[j] = (tx, ty, self.altitude)
+            befores.append(before)
+        flight = self._fly(fly, target, hold)
+        self._physics_steps[fly] += flight["ticks"] * CONTROL_SUBSTEPS
+        sim_time = self._sim_time(self._physics_steps[fly])
+        cfg = self.task.reward
+        for j, i in enumerate(fly.tolist()):
+            before, off_grid, goal = befores[j], bool(hold[j]), self._goals[i]
+            unstable = bool(flight["unstable"][j])
+            pos = flight["pos"][j].tolist()
+            other = int(flight["other"][j])
+            collision_with = None
+            # QuadNavEnv._outcome
+            if unstable:
+                outcome, after = (mdp.OFF_GRID if off_grid else mdp.MOVE), before
+            elif other >= 0:
+                collision_with = self.scene.single.geom_name(other)
+                pillar = self.scene.single.pillar_cells.get(other)
+                outcome, after = mdp.COLLISION, pillar or self._nearest_cell(pos)
+            elif off_grid:
+                outcome, after = mdp.OFF_GRID, before
+            else:
+                after = self._nearest_cell(pos)
+                outcome = mdp.GOAL if flight["settled"][j] and after == goal else mdp.MOVE
+            r, term, step_info = mdp.step_reward_and_info(cfg, outcome, before, after, goal)
+            if outcome != mdp.COLLISION and not unstable:
+                self._cells[i] = after
+            self._steps[i] += 1
+            timeout = not term and self._steps[i] >= self.max_episode_steps
+            reward[i], terminated[i], truncated[i] = r, term, timeout or unstable
+            pillar_hit = outcome == mdp.COLLISION and after in self.grid.obstacles
+            measured = None if unstable or pillar_hit else flight["measured"][j].tolist()
+            obs[i] = self._observe(i, after, measured)
+            tx, ty, tz = target[j].tolist()
+            px, py, pz = pos
+            ticks = int(flight["ticks"][j])
+            row = {
+                **step_info,
+                "physics_steps": ticks * CONTROL_SUBSTEPS,
+                "action_time": ticks * self.control_dt,
+                "tracking_error": math.sqrt((tx - px) ** 2 + (ty - py) ** 2 + (tz - pz) ** 2),
+                "settled": bool(flight["settled"][j]),
+                "min_clearance": self._clearance(before, flight["xy"][j, : ticks + 1]),
+                "unstable": unstable,
+                "collision_with": collision_with,
+            }
+            for key in STEP_KEYS:
+                values[key][i] = row[key]
+            every["cell"][i] = after
+            every["distance"][i] = step_info["distance"]
+            every["sim_time"][i] = sim_time[j]
+
+    # ------------------------------------------------------------ the batched flight
+
+    def _fly(self, copies: np.ndarray, target: np.ndarray, hold: np.ndarray) -> dict:
+        """Run the 100 Hz loop for `copies` until each has settled (unless holding), touched,
+        tilted or reached the time cap; per-copy results in the order of `copies`."""
+        n0 = copies.size
+        t_max = self.max_ticks
+        k = self.worlds_per_model
+        # draws per copy in QuadNavEnv._fly's order: sensor noise, then gust increments
+        noise = gusts = None
+        if self.sensor_noise:
+            noise = np.empty((n0, t_max + 1, 3))
+        if self.gust:
+            gusts = np.empty((n0, t_max, 2))
+            g_scale = self.gust * math.sqrt(2.0 * self.control_dt / GUST_TIME)
+        for j, i in enumerate(copies.tolist()):
+            rng = self._rngs[i]
+            assert rng is not None
+            if noise is not None:
+                noise[j] = rng.normal(0.0, self.sensor_noise, size=(t_max + 1, 3))
+            if gusts is not None:
+                gusts[j] = rng.normal(0.0, g_scale, size=(t_max, 2))
+        # working arrays indexed by slot; slot p flies copy copies[orig[p]]
+        work = {
+            "orig": np.arange(n0),
+            "target": target.copy(),
+            "hold": hold.copy(),
+            "integral": self._integral[copies],
+            "wind": self._wind[copies],
+            "gust": self._gust[copies],
+        }
+        if noise is not None:
+            work["noise"] = noise
+        if gusts is not None:
+            work["gusts"] = gusts
+        work["xy"] = np.zeros((n0, t_max + 1, 2))  # path of each slot's drone, for min_clearance
+        out = {
+            "ticks": np.zeros(n0, dtype=np.int64),
+            "settled": np.zeros(n0, dtype=bool),
+            "unstable": np.zeros(n0, dtype=bool),
+            "other": np.full(n0, -1, dtype=np.intp),
+            "pos": np.zeros((n0, 3)),
+            "measured": np.zeros((n0, 3)),
+            "xy": np.zeros((n0, t_max + 1, 2)),
+        }
+        fresh = {j: self._fresh[i] for j, i in enumerate(copies.tolist()) if self._fresh[i]}
+        for i in copies.tolist():
+            self._fresh[i] = None
+        self._flying = copies
+        self._load(copies)
+        # a bad state or a model warning stops a copy as unstable before it is stepped again
+        broken = _bad_rows(self._qpos[copies], self._qvel[copies])
+        settle_p2, settle_v2 = SETTLE_POSITION**2, SETTLE_SPEED**2
+        tilt_limit = math.sin(math.radians(MAX_TILT_DEG) / 2.0) ** 2
+        decay = 1.0 - self.control_dt / GUST_TIME
+        controller = self.controller
+        n = n0
+        tick = 0
+        with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+            while True:
+                q, v = self._gather(n)
+                m = self._measure(q, work, tick)
+                work["xy"][:n, tick] = q[:, :2]
+                hits = fresh if tick == 0 else self._all_contacts(n)
+                # squared norms summed left to right, as QuadNavEnv's `ex * ex + ey * ey + ...`
+                qx, qy = q[:, 4], q[:, 5]
+                tilted = qx * qx
+                tilted += qy * qy
+                tilted = tilted > tilt_limit
+                e = work["target"][:n] - m
+                e *= e
+                e2 = e[:, 0] + e[:, 1]
+                e2 += e[:, 2]
+                v2 = v[:, 0] * v[:, 0]
+                v2 += v[:, 1] * v[:, 1]
+                v2 += v[:, 2] * v[:, 2]
+                settled = (e2 < settle_p2) & (v2 < settle_v2)
+                done = tilted | broken[:n] | (settled & ~work["hold"][:n])
+                touched = np.zeros(n, dtype=bool)
+                if hits:  # a contact ends the action before the tilt test, as in QuadNavEnv
+                    touched[list(hits)] = True
+                    tilted &= ~touched
+                    done |= touched
+                if tick == t_max:
+                    done[:] = True
+                if done.any():
+                    settled &= ~(touched | tilted)
+                    self._finish(done, tick, q, v, m, settled, tilted | broken[:n], hits, work, out)
+                    n = int(n - done.sum())
+                    if n == 0:
+                        break
+                    self._compact(done, work, broken)
+                    q, v = self._gather(n)
+                    m = self._measure(q, work, tick)
+                forces = controller.command(m, q, v, work["target"][:n], work["integral"][:n])
+                if gusts is not None:
+                    g = work["gust"][:n]
+                    g *= decay
+                    g += work["gusts"][:n, tick]
+                force_xy = work["wind"][:n] + work["gust"][:n] if gusts is not None else None
+                for c, lo in enumerate(range(0, n, k)):
+                    slots, hi = self._slots[c], min(n, lo + k)
+                    slots.ctrl[: hi - lo] = forces[:, lo:hi].T
+                    if force_xy is not None:
+                        slots.xfrc[: hi - lo, :2] = force_xy[lo:hi]
+                    mujoco.mj_step(slots.model, slots.data, CONTROL_SUBSTEPS)
+                    warnings = slots.warnings.tobytes()
+                    if warnings != slots.warned:  # a warning: charge the copies that went bad
+                        slots.warned = warnings
+                        bad = _bad_rows(slots.qpos[: hi - lo], slots.qvel[: hi - lo])
+                        broken[lo:hi] |= bad if bad.any() else True
+                tick += 1
+        return out
+
+    def _measure(self, q: np.ndarray, work: dict, tick: int) -> np.ndarray:
+        """Positions the controller and the observation see (true position plus sensor noise)."""
+        if "noise" not in work:
+            return q[:, :3]
+        return q[:, :3] + work["noise"][: q.shape[0], tick]
+
+    def _load(self, copies: np.ndarray) -> None:
+        """Copies' saved states into slots 0..n-1; the rest of the stepped models parked."""
+        k = self.worlds_per_model
+        n = copies.size
+        force = self._wind[copies] + self._gust[copies]
+        for c, lo in enumerate(range(0, -(-n // k) * k, k)):
+            slots, sel = self._slots[c], copies[lo : lo + k]
+            m = sel.size
+            slots.qpos[:m] = self._qpos[sel]
+            slots.qvel[:m] = self._qvel[sel]
+            slots.warm[:m] = self._warm[sel]
+            slots.xfrc[:m] = 0.0
+            slots.xfrc[:m, :2] = force[lo : lo + m]
+            if self.mass_jitter:
+                slots.mass[:m] = self._mass[sel]
+                slots.inertia[:m] = self._inertia[sel]
+            self._park(slots, m)
+            slots.warned = slots.warnings.tobytes()
+
+    def _park(self, slots: _Slots, start: int) -> None:
+        """Slots `start`.. of a model hover, unmoving, at the start cell (never read)."""
+        slots.qpos[start:] = self._park_qpos
+        slots.qvel[start:] = 0.0
+        slots.warm[start:] = 0.0
+        slots.ctrl[start:] = self._hover_ctrl
+        slots.xfrc[start:] = 0.0
+        slots.mass[start:] = self._mass0
+        slots.inertia[start:] = self._inertia0
+
+    def _gather(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """qpos (n, 7) and qvel (n, 6) of slots 0..n-1 (views when one model holds them all)."""
+        k = self.worlds_per_model
+        if n <= k:
+            return self._slots[0].qpos[:n], self._slots[0].qvel[:n]
+        used = -(-n // k)
+        np.concatenate([s.qpos for s in self._slots[:used]], out=self._qbuf[: used * k])
+        np.concatenate([s.qvel for s in self._slots[:used]], out=self._vbuf[: used * k])
+        return self._qbuf[:n], self._vbuf[:n]
+
+    def _finish(
+        self,
+        done: np.ndarray,
+        tick: int,
+        q: np.ndarray,
+        v: np.ndarray,
+        m: np.ndarray,
+        settled: np.ndarray,
+        broken: np.ndarray,
+        hits: dict[int, tuple[int, int]],
+        work: dict,
+        out: dict,
+    ) -> None:
+        """Record the results of the slots whose action ends at this tick and save their states."""
+        k = self.worlds_per_model
+        idx = np.flatnonzero(done)
+        rows = work["orig"][idx]
+        copies = self._flying[rows]
+        unstable = broken[idx] | _bad_rows(q[idx], v[idx])
+        out["ticks"][rows] = tick
+        out["unstable"][rows] = unstable
+        out["settled"][rows] = settled[idx] & ~unstable
+        out["pos"][rows] = q[idx, :3]
+        out["measured"][rows] = m[idx]
+        out["xy"][rows] = work["xy"][idx]
+        for p, r in zip(idx.tolist(), rows.tolist(), strict=True):
+            hit = hits.get(p)
+            if hit is not None:
+                out["other"][r] = hit[1]
+        self._qpos[copies] = q[idx]
+        self._qvel[copies] = v[idx]
+        self._warm[copies] = [self._slots[p // k].warm[p % k] for p in idx.tolist()]
+        self._integral[copies] = work["integral"][idx]
+        self._gust[copies] = work["gust"][idx]
+
+    def _compact(self, done: np.ndarray, work: dict, broken: np.ndarray) -> None:
+        """Move flying slots from beyond the new active range into the holes the finished left."""
+        k = self.worlds_per_model
+        n = done.size
+        n_new = n - int(done.sum())
+        dst = np.flatnonzero(done[:n_new])
+        src = np.flatnonzero(~done[n_new:]) + n_new
+        for arr in work.values():
+            arr[dst] = arr[src]
+        broken[dst] = broken[src]
+        for s, t in zip(src.tolist(), dst.tolist(), strict=True):
+            a, i = self._slots[s // k], s % k
+            z, j = self._slots[t // k], t % k
+            z.qpos[j] = a.qpos[i]
+            z.qvel[j] = a.qvel[i]
+            z.warm[j] = a.warm[i]
+            z.xfrc[j] = a.xfrc[i]
+            z.mass[j] = a.mass[i]
+            z.inertia[j] = a.inertia[i]
+        broken[n_new:n] = False
+        # the slots freed beyond the active range hover out of the way until the flight ends
+        for c in range(n_new // k, -(-n // k)):
+            self._park(self._slots[c], max(0, n_new - c * k))
+
+    def _all_contacts(self, n: int) -> dict[int, tuple[int, int]]:
+        """Contacts of flying slots 0..n-1 from their models' last physics step."""
+        k = self.worlds_per_model
+        hits: dict[int, tuple[int, int]] = {}
+        for c, lo in enumerate(range(0, n, k)):
+            slots = self._slots[c]
+            if slots.data.ncon:
+                for p, pair in self._contacts(slots, min(n, lo + k) - lo).items():
+                    hits[lo + p] = pair
+        return hits
+
+    def _contacts(self, slots: _Slots, m: int) -> dict[int, tuple[int, int]]:
+        """{slot: (drone geom, other geom)} of a model's first m slots, as single-scene geom ids;
+        a pillar is preferred, as in QuadNavEnv._drone_contact."""
+        world, single = self.scene.geom_world, self.scene.single_geom
+        pillars = self.scene.single.pillar_cells
+        found: dict[int, tuple[int, int]] = {}
+        d = slots.data
+        if not d.ncon:
+            return found
+        for g1, g2 in d.contact.geom[: d.ncon].tolist():
+            w1, w2 = int(world[g1]), int(world[g2])
+            if w1 >= 0:
+                w, pair = w1, (int(single[g1]), int(single[g2]))
+            elif w2 >= 0:
+                w, pair = w2, (int(single[g2]), int(single[g1]))
+            else:
+                continue
+            if w >= m:
+                continue
+            prev = found.get(w)
+            if prev is None or (prev[1] not in pillars and pair[1] in pillars):
+                found[w] = pair
+        return found
+
+    # ------------------------------------------------------------ observation and info
+
+    def _nearest_cell(self, pos: list[float]) -> Cell:
+        n1 = self.grid.size - 1
+        x = min(max(round(pos[0] / self.cell_size - 0.5), 0), n1)
+        y = min(max(round(pos[1] / self.cell_size - 0.5), 0), n1)
+        return int(x), int(y)
+
+    def _observe(self, i: int, cell: Cell, measured: list[float] | None) -> np.ndarray:
+        """Copy i's observation of a cell, position terms from the measured position if given."""
+        obs = self.task.table(self._goals[i])[cell[1], cell[0]].copy()
+        if measured is not None:
+            u = measured[0] / self.cell_size - 0.5
+            w = measured[1] / self.cell_size - 0.5
+            mdp.set_position(obs, self.obs_mode, u, w, self._goals[i], self.grid.size)
+        return obs
+
+    def _clearance(self, start: Cell, xy: np.ndarray) -> float:
+        """Smallest horizontal distance from the drone centre to a pillar surface over a path."""
+        near = self._near_pillars.get(start)
+        if near is None:
+            r = CLEARANCE_WINDOW
+            near = np.array(
+                [
+                    xy_
+                    for c, xy_ in self._pillar_xy.items()
+                    if abs(c[0] - start[0]) <= r and abs(c[1] - start[1]) <= r
+                ],
+                dtype=np.float64,
+            ).reshape(-1, 2)
+            self._near_pillars[start] = near
+        if not len(near):
+            return math.inf
+        dx = np.subtract.outer(xy[:, 0], near[:, 0])
+        dy = np.subtract.outer(xy[:, 1], near[:, 1])
+        return math.sqrt(float((dx * dx + dy * dy).min())) - self._pillar_radius
+
+    def _sim_time(self, steps: np.ndarray) -> np.ndarray:
+        """MuJoCo's `data.time` after `steps` physics steps from a reset, exactly."""
+        need = int(steps.max(initial=0)) + 1
+        if need > self._times.size:
+            extra = max(need - self._times.size, self._times.size)
+            dt = float(self._models[0].opt.timestep)
+            chain = np.concatenate([self._times[-1:], np.full(extra, dt)])
+            self._times = np.concatenate([self._times, np.cumsum(chain)[1:]])
+        return self._times[steps]
+
+    def _empty_every(self) -> dict[str, np.ndarray]:
+        """Zeroed cell (B, 2), distance and sim_time arrays."""
+        b = self.num_envs
+        return {
+            "cell": np.zeros((b, 2), dtype=np.int64),
+            "distance": np.zeros(b, dtype=np.int64),
+            "sim_time": np.zeros(b),
+        }
+
+    def _fill_reset_every(self, every: dict[str, np.ndarray], idx: np.ndarray) -> None:
+        """A reset copy's cell (its start), distance to its goal and sim_time (0)."""
+        for i in idx.tolist():
+            every["cell"][i] = self._cells[i]
+            every["distance"][i] = mdp.manhattan(self._cells[i], self._goals[i])
+            every["sim_time"][i] = 0.0
+
+    def _goal_info(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Goals (B, 2) of the copies in `mask` (zero elsewhere) and the mask."""
+        goal = np.zeros((self.num_envs, 2), dtype=np.int64)
+        for i in np.flatnonzero(mask).tolist():
+            goal[i] = self._goals[i]
+        return goal, mask.copy()
+
+    def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
+        """Reset info: cell (the start), goal, distance and sim_time of the copies in `mask`."""
+        every = self._empty_every()
+        self._fill_reset_every(every, np.flatnonzero(mask))
+        info = _masked(every, mask)
+        info["goal"], info["_goal"] = self._goal_info(mask)
+        return info
+
+    def _same_step_reset(
+        self,
+        obs: np.ndarray,
+        values: dict[str, np.ndarray],
+        every: dict[str, np.ndarray],
+        done: np.ndarray,
+    ) -> dict[str, Any]:
+        """SAME_STEP: final_obs/final_info of the finished copies, which are reset into `obs`."""
+        idx = np.flatnonzero(done)
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        final_obs[idx] = list(obs[idx])
+        info: dict[str, Any] = {
+            "final_obs": final_obs,
+            "_final_obs": done.copy(),
+            "final_info": _masked({**values, **every}, done),
+            "_final_info": done.copy(),
+        }
+        obs[idx] = self._reset_copies(idx, [{} for _ in idx])
+        self._fill_reset_every(every, idx)
+        if idx.size < self.num_envs:
+            info.update(_masked(values, ~done))
+        info.update(_masked(every, np.ones(self.num_envs, dtype=bool)))
+        info["goal"], info["_goal"] = self._goal_info(done)
+        return info
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Nothing to release beyond what garbage collection frees."""
+
+    def __repr__(self) -> str:
+        return (
+            f"QuadNavVectorEnv({self.grid.name or f'{self.grid.size}x{self.grid.size}'}, "
+            f"num_envs={self.num_envs}, obs_mode={self.obs_mode!r}, "
+            f"start_goal={self.task.start_goal!r}, autoreset_mode={self.autoreset_mode.value}, "
+            f"models={len(self._models)}x{self.worlds_per_model} worlds)"
+        )
+
+
+def _bad_rows(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+    """Rows with a NaN, infinite or huge (> BAD_VALUE) entry, MuJoCo's test of a bad state."""
+    with np.errstate(invalid="ignore"):
+        good = (np.abs(qpos) <= BAD_VALUE).all(axis=1) & (np.abs(qvel) <= BAD_VALUE).all(axis=1)
+    return ~good
+
+
+def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
+    """Info entries with their `_key` masks, zeroed (None) where `mask` is False."""
+    info: dict[str, np.ndarray] = {}
+    off = np.flatnonzero(~mask)
+    for key, value in values.items():
+        value = value.copy()
+        value[off] = None if value.dtype == object else 0
+        info[key], info["_" + key] = value, mask.copy()
+    return info
