@@ -122,6 +122,7 @@ class QuadNavEnv(gym.Env):
         render_width: int = 640,
         render_height: int = 480,
         render_camera: str = "overview",
+        exclude_pairs: list[tuple[Cell, Cell]] | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r} (choose from rgb_array)")
@@ -136,7 +137,15 @@ class QuadNavEnv(gym.Env):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
         self.task = mdp.NavTask(
-            map, obs_mode, reward, max_episode_steps, start_goal, patch_size, start, goal
+            map,
+            obs_mode,
+            reward,
+            max_episode_steps,
+            start_goal,
+            patch_size,
+            start,
+            goal,
+            exclude_pairs,
         )
         self.grid = self.task.grid
         self.obs_mode = obs_mode
