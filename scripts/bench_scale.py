@@ -222,9 +222,51 @@ def print_batched_physics(result: dict) -> None:
         )
 
 
+SWEEP_TOML = """\
+algos = ["qlearning"]
+maps = ["paper10"]
+obs = ["paper", "relative"]
+seeds = [0, 1, 2, 3]
+episodes = 1500
+heldout = 10
+"""
+
+
+def bench_sweep(seconds: float = 1.0) -> dict:
+    """Wall time of one 8-trial sweep with 1 and with 2 local workers (parallel efficiency)."""
+    import tempfile
+    from pathlib import Path
+
+    from dronenav_mj.experiments.sweep import run_sweep
+
+    walls = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        spec = Path(tmp) / "sweep.toml"
+        spec.write_text(SWEEP_TOML)
+        for workers in (1, 2):
+            t0 = time.perf_counter()
+            run_sweep(spec, Path(tmp) / f"w{workers}", "local", workers, progress=False)
+            walls[workers] = time.perf_counter() - t0
+    return {
+        "sweep_trials": 8,
+        "sweep_wall_s": {str(k): v for k, v in walls.items()},
+        "sweep_parallel_efficiency": walls[1] / (2 * walls[2]),
+    }
+
+
+def print_sweep(result: dict) -> None:
+    """Table of the sweep section."""
+    w = result["sweep_wall_s"]
+    print(
+        f"sweep of {result['sweep_trials']} trials: 1 worker {w['1']:.1f} s, 2 workers {w['2']:.1f} s"
+    )
+    print(f"parallel efficiency (t1 / (2·t2))      {result['sweep_parallel_efficiency']:.2f}")
+
+
 SECTIONS: dict[str, tuple[Callable[[float], dict], Callable[[dict], None]]] = {
     "vector_grid": (lambda seconds: bench_vector_grid(seconds), print_vector_grid),
     "batched_physics": (lambda seconds: bench_batched_physics(seconds), print_batched_physics),
+    "sweep": (bench_sweep, print_sweep),
 }
 """Section name -> (run returning figures, print of those figures)."""
 
