@@ -421,10 +421,10 @@ class ANIDVNAgent:
             noise = self._pending[1]
         self._pending = None
         done = bool(terminated or truncated)
+        next_obs = np.asarray(next_obs, dtype=np.float32)
         self._buffer.append(
-            (obs, int(action), noise, float(reward), np.asarray(next_obs, dtype=np.float32),
-             bool(terminated), done)
-        )  # fmt: skip
+            (obs, int(action), noise, float(reward), next_obs, bool(terminated), done)
+        )
         self._ep_return += float(reward)
         self.steps += 1
         if done or len(self._buffer) >= self.config.n_steps:
@@ -461,7 +461,7 @@ class ANIDVNAgent:
                 rew_t, next_values, term_t, cut_t, self.gammas, cfg.gae_lambda
             )
             next_alpha = self.actor.alpha(self.actor.features(next_t))
-        head_loss = F.mse_loss(values, head_targets)
+        head_loss = F.mse_loss(values, head_targets)  # mean over steps and heads
 
         # DVN blend: V_b = Σ w_i V_i; its task-γ TD(λ) residual is the advantage and trains the gate
         w = self.gate_weights(alpha)

@@ -148,10 +148,6 @@ class QNetwork(nn.Module):
         value, adv = self.streams(x)
         return value + adv
 
-    def greedy_numpy(self) -> NumpyGreedy:
-        """A numpy scorer of single observations sharing this net's weights."""
-        return NumpyGreedy(self)
-
 
 class NumpyGreedy:
     """argmax_a Q(obs, a) for one observation, in numpy on zero-copy views of the weights."""
@@ -187,7 +183,7 @@ def td_target(
 
 
 def _adam(params: Any, lr: float) -> torch.optim.Adam:
-    """Adam, fused where this torch build supports it on CPU (several times fewer kernel calls)."""
+    """Adam, fused (one kernel for all parameters) where this torch build supports it on CPU."""
     params = list(params)
     try:
         return torch.optim.Adam(params, lr=lr, fused=True)
@@ -216,7 +212,7 @@ class DQNAgent:
         self.target = copy.deepcopy(self.online).requires_grad_(False)
         self.optimizer = _adam(self.online.parameters(), cfg.lr)
         self._params = list(self.online.parameters())
-        self._greedy = self.online.greedy_numpy()
+        self._greedy = NumpyGreedy(self.online)
         if cfg.per:
             self.buffer: ReplayBuffer = PrioritizedReplayBuffer(
                 cfg.buffer_size, spec.obs_dim, self.rng, cfg.per_alpha, cfg.per_eps
@@ -398,4 +394,4 @@ class DQNAgent:
         except (KeyError, AttributeError, TypeError, ValueError, RuntimeError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise CheckpointError(f"checkpoint does not fit this {self.algo} ({first})") from None
-        self._greedy = self.online.greedy_numpy()
+        self._greedy = NumpyGreedy(self.online)

@@ -39,26 +39,15 @@ class Profile:
 
 PROFILES = {
     "tiny": Profile(
-        "tiny", 2, 60, 20, 3, ("random:6:0.2:101",), 1, 10, 0.5, 0.2, False, None, False
+        "tiny", 2, 40, 20, 3, ("random:5:0.2:101",), 1, 5, 0.5, 0.2, False, None, False, "physics5", 12
     ),
     "quick": Profile(
-        "quick",
-        3,
-        1000,
-        50,
-        20,
-        ("random:10:0.2:101", "random:10:0.2:102"),
-        3,
-        150,
-        0.5,
-        0.3,
-        True,
-        2,
+        "quick", 3, 600, 50, 20, ("random:10:0.2:101", "random:10:0.2:102"), 2, 150, 0.5, 0.3, False
     ),
     "full": Profile(
         "full",
         10,
-        3000,
+        2000,
         50,
         40,
         ("random:10:0.2:101", "random:10:0.2:102", "random:10:0.2:103"),
@@ -67,7 +56,7 @@ PROFILES = {
         0.5,
         0.3,
         True,
-        None,
+        3,
     ),
 }
 
@@ -147,7 +136,7 @@ def build_trials(profile: Profile) -> list[Trial]:
     for m in range(profile.random_maps):
         spec = f"random:{grid.size}:0.2:{200 + m}"
         for algo in GRID_ALGOS:
-            for obs in ("paper", "relative"):
+            for obs in ("relative",) if profile.name == "quick" else ("paper", "relative"):
                 run = dict(algo=algo, map=spec, episodes=profile.episodes, seed=m, obs_mode=obs)
                 tags = dict(group="random", algo=algo, obs=obs, seed=m, map=spec)
                 add(f"random{m}-{algo}-{obs}", run, [EvalSpec("train_pair")], tags)
