@@ -60,6 +60,7 @@ def rollout(
     obs, info = env.reset(seed=seed, options=options)
     base = env.unwrapped
     start, goal = base.cell, base.goal
+    odometer = _Odometer(base) if hasattr(base, "_tick_hook") else None
     cells: list[Cell] = [start]
     total, length = 0.0, 0
     physics_steps, flight_time = 0, 0.0
@@ -75,6 +76,8 @@ def rollout(
         flight_time += float(info.get("action_time", 0.0))
         if "min_clearance" in info:
             min_clearance = min(min_clearance, float(info["min_clearance"]))
+    if odometer is not None:
+        odometer.detach()
     success = bool(info.get("is_success"))
     optimum = optimal_length(base.grid, start, goal)
     result: dict[str, Any] = {
@@ -94,10 +97,31 @@ def rollout(
         result.update(
             physics_steps=physics_steps,
             flight_time=flight_time,
-            flown_distance=float(getattr(base, "flown_distance", math.nan)),
+            flown_distance=odometer.distance if odometer is not None else math.nan,
             min_clearance=min_clearance,
         )
     return result
+
+
+class _Odometer:
+    """Horizontal distance flown, summed at every controller tick of a physics env."""
+
+    def __init__(self, env: Any) -> None:
+        self.env, self.previous = env, env._tick_hook
+        self.distance = 0.0
+        self.last = (float(env.data.qpos[0]), float(env.data.qpos[1]))
+        env._tick_hook = self
+
+    def __call__(self, env: Any) -> None:
+        x, y = float(env.data.qpos[0]), float(env.data.qpos[1])
+        self.distance += math.hypot(x - self.last[0], y - self.last[1])
+        self.last = (x, y)
+        if self.previous is not None:
+            self.previous(env)
+
+    def detach(self) -> None:
+        """Give the env its previous hook back."""
+        self.env._tick_hook = self.previous
 
 
 def evaluate(

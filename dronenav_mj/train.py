@@ -271,6 +271,77 @@ def fit(
     return rows
 
 
+def fit_vector(
+    agent: Agent,
+    envs: gym.vector.VectorEnv,
+    episodes: int,
+    seed: int,
+    progress: bool = False,
+) -> list[dict[str, Any]]:
+    """Train from B env copies per step (SAME_STEP autoreset); one row per finished episode.
+
+    Each copy's transition is handed to the agent as it happens, so updates per env step
+    (the replay ratio, gradient_steps / train_freq for DQN) are the agent's own config.
+    """
+    from gymnasium.vector import AutoresetMode
+    from tqdm import tqdm
+
+    if envs.metadata.get("autoreset_mode") != AutoresetMode.SAME_STEP:
+        raise ValueError("fit_vector needs a vector env with autoreset_mode=SAME_STEP")
+    if envs.num_envs > 1 and getattr(getattr(agent, "config", None), "n_step", 1) > 1:
+        raise ValueError("n-step returns are collected per env stream; use one copy or n_step=1")
+    if envs.num_envs > 1 and agent.algo in ("anidvn", "ac", "ac-ani", "ac-dvn"):
+        raise ValueError(f"{agent.algo} learns from one on-policy stream; use a single env")
+    b = envs.num_envs
+    obs, _ = envs.reset(seed=seed)
+    ret, length, off = np.zeros(b), np.zeros(b, dtype=np.int64), np.zeros(b, dtype=np.int64)
+    rows: list[dict[str, Any]] = []
+    env_steps, t0 = 0, time.perf_counter()
+    bar = tqdm(total=episodes, disable=not progress, desc=f"{agent.algo} x{b}", unit="ep")
+    while len(rows) < episodes:
+        actions = np.array([agent.act(o, explore=True) for o in obs], dtype=np.int64)
+        nxt, reward, terminated, truncated, info = envs.step(actions)
+        done = terminated | truncated
+        for i in range(b):
+            real_next = info["final_obs"][i] if done[i] else nxt[i]
+            agent.observe(
+                obs[i],
+                int(actions[i]),
+                float(reward[i]),
+                real_next,
+                bool(terminated[i]),
+                bool(truncated[i]),
+            )
+        ret += reward
+        length += 1
+        env_steps += b
+        final = info.get("final_info", {})
+        off += np.where(done, final.get("off_grid", False), info.get("off_grid", False))
+        for i in np.flatnonzero(done):
+            stats = agent.end_episode()
+            rows.append(
+                {
+                    "episode": len(rows) + 1,
+                    "env_steps": env_steps,
+                    "return": round(float(ret[i]), 6),
+                    "length": int(length[i]),
+                    "success": int(bool(final["is_success"][i])),
+                    "collision": int(bool(final["collision"][i])),
+                    "off_grid": int(off[i]),
+                    "epsilon": _plain(stats.get("epsilon", math.nan)),
+                    "loss": _plain(stats.get("loss", math.nan)),
+                    "wall_s": round(time.perf_counter() - t0, 4),
+                }
+            )
+            ret[i], length[i], off[i] = 0.0, 0, 0
+            bar.update(1)
+            if len(rows) == episodes:
+                break
+        obs = nxt
+    bar.close()
+    return rows
+
+
 def _plain(value: Any) -> Any:
     """Numpy scalars as Python numbers (checkpoints must load with weights_only=True)."""
     return value.item() if isinstance(value, np.generic) else value

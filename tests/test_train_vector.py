@@ -1,0 +1,47 @@
+"""Training from vector envs: DQN and Q-learning collect from B copies per step and still learn."""
+
+import numpy as np
+import pytest
+from agent_helpers import SMALL_MAP
+from gymnasium.vector import AutoresetMode
+
+from dronenav_mj.agents.base import EnvSpec
+from dronenav_mj.agents.registry import make_agent
+from dronenav_mj.envs.grid import GridNavEnv
+from dronenav_mj.envs.grid_vector import GridNavVectorEnv
+from dronenav_mj.evaluate import agent_policy, rollout
+from dronenav_mj.train import fit_vector
+
+
+def _vec(obs_mode: str, b: int = 4) -> GridNavVectorEnv:
+    return GridNavVectorEnv(b, SMALL_MAP, obs_mode=obs_mode, autoreset_mode=AutoresetMode.SAME_STEP)
+
+
+@pytest.mark.parametrize(
+    "algo, obs_mode, episodes", [("dqn", "relative", 240), ("qlearning", "paper", 400)]
+)
+def test_vector_training_solves_the_small_map(algo: str, obs_mode: str, episodes: int):
+    env = GridNavEnv(SMALL_MAP, obs_mode=obs_mode)
+    agent = make_agent(algo, EnvSpec.of_env(env), seed=0)
+    rows = fit_vector(agent, _vec(obs_mode), episodes, seed=0)
+    assert len(rows) == episodes
+    assert rows[-1]["env_steps"] % 4 == 0
+    assert sum(r["success"] for r in rows[-50:]) > 25
+    result = rollout(env, agent_policy(agent), seed=0)
+    assert result["success"] and result["path_ratio"] == 1.0
+
+
+def test_vector_rows_account_for_every_step():
+    env = GridNavEnv(SMALL_MAP, obs_mode="relative")
+    agent = make_agent("qlearning", EnvSpec.of_env(env), seed=1)
+    rows = fit_vector(agent, _vec("relative", 3), 30, seed=1)
+    lengths = np.array([r["length"] for r in rows])
+    assert lengths.sum() <= rows[-1]["env_steps"] and (lengths >= 1).all()
+    assert all(r["success"] + r["collision"] <= 1 for r in rows)
+
+
+def test_vector_training_needs_same_step_autoreset():
+    env = GridNavEnv(SMALL_MAP)
+    agent = make_agent("qlearning", EnvSpec.of_env(env), seed=0)
+    with pytest.raises(ValueError, match="SAME_STEP"):
+        fit_vector(agent, GridNavVectorEnv(2, SMALL_MAP), 5, seed=0)
