@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from anidvn_helpers import SMALL_MAP, greedy_rollout, run_episodes
 
 from dronenav_mj.agents.anidvn import (
     ANIDVNAgent,
@@ -20,7 +21,6 @@ from dronenav_mj.agents.anidvn import (
 from dronenav_mj.agents.base import CheckpointError, EnvSpec, load_checkpoint, save_checkpoint
 from dronenav_mj.envs.grid import GridNavEnv
 from dronenav_mj.maps import optimal_length, parse_text
-from tests.anidvn_helpers import SMALL_MAP, greedy_rollout, run_episodes
 
 VARIANTS = {
     "anidvn": {},

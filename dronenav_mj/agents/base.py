@@ -84,8 +84,9 @@ class Agent(Protocol):
         """Close an episode; return per-episode stats for metrics.csv (epsilon, loss, ...)."""
         ...
 
-    def state_dict(self) -> dict[str, Any]:
-        """Everything needed to rebuild the agent, loadable with weights_only=True."""
+    def state_dict(self, full: bool = False) -> dict[str, Any]:
+        """Everything needed to rebuild the agent (`full`: also to resume training bit-exactly),
+        loadable with weights_only=True."""
         ...
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
