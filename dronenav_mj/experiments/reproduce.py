@@ -41,9 +41,7 @@ PROFILES = {
     "tiny": Profile(
         "tiny", 2, 40, 20, 3, ("random:5:0.2:101",), 1, 5, 0.5, 0.2, False, None, False, "physics5", 12
     ),
-    "quick": Profile(
-        "quick", 3, 600, 50, 20, ("random:10:0.2:101", "random:10:0.2:102"), 2, 150, 0.5, 0.3, False
-    ),
+    "quick": Profile("quick", 3, 300, 25, 20, ("random:10:0.2:101",), 0, 150, 0.5, 0.3, False),
     "full": Profile(
         "full",
         10,
@@ -107,6 +105,8 @@ def build_trials(profile: Profile) -> list[Trial]:
                 run = dict(algo=algo, map=map_name, episodes=profile.episodes, seed=s, obs_mode=obs)
                 tags = dict(group="main", algo=algo, obs=obs, seed=s)
                 add(f"main-{algo}-{obs}-s{s}", run, common_evals, tags)
+        if profile.name == "quick" and obs == "paper":
+            continue  # the fair protocol with the paper's observation runs in --full only
         for algo in GRID_ALGOS:
             for s in seeds:
                 run = dict(
