@@ -126,6 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=_positive_int, default=1)
     p.add_argument("--seed", type=_seed, default=0)
     p.add_argument("--fps", type=_positive_int, default=30)
+    p.add_argument(
+        "--max-steps", type=_positive_int, default=None, help="cut episodes after N actions"
+    )
     p.add_argument("--no-progress", action="store_true")
 
     p = sub.add_parser("plot", help="draw the paper's figures from run directories")
@@ -376,6 +379,7 @@ def cmd_video(args: argparse.Namespace) -> int:
         seed=args.seed,
         fps=args.fps,
         progress=not args.no_progress,
+        max_steps=args.max_steps,
     )
     print(f"wrote {result['frames']} frames ({', '.join(result['outcomes'])}) -> {args.out}")
     return 0

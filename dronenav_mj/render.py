@@ -690,8 +690,11 @@ def make_video(
     seed: int = 0,
     fps: int = 30,
     progress: bool = False,
+    max_steps: int | None = None,
 ) -> dict[str, Any]:
-    """Record greedy episodes of a run's agent, the A* oracle or a random policy to MP4 or GIF."""
+    """Record greedy episodes of a run's agent, the A* oracle or a random policy to MP4 or GIF.
+
+    `max_steps` cuts each episode after that many grid actions (outcome "cut")."""
     from tqdm import tqdm
 
     from dronenav_mj.mdp import ACTION_NAMES
@@ -725,6 +728,8 @@ def make_video(
                     film.status = "flying"
                     terminated = truncated = False
                     while not (terminated or truncated):
+                        if max_steps is not None and film.step >= max_steps:
+                            break
                         action = int(act(obs, info))
                         before = base.cell
                         film.step += 1
@@ -732,7 +737,8 @@ def make_video(
                         obs, reward, terminated, truncated, info = env.step(action)
                         view.stepped(before, action, float(reward), info)
                         bar.set_postfix(step=film.step, frames=writer.frames)
-                    outcomes.append(episode_outcome(info, truncated))
+                    ended = terminated or truncated
+                    outcomes.append(episode_outcome(info, truncated) if ended else "cut")
                     times.append(view.t)
                     film.status = outcomes[-1]
                     film.emit(view.last(), view.t, copies=hold)

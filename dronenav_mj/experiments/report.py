@@ -314,6 +314,10 @@ def _figures_and_video(out: Path, payload: dict[str, Any], video: bool) -> list[
     return lines
 
 
+VIDEO_MAX_STEPS = 40
+"""The report's video stops after this many grid actions (a failing policy may wander 4·N²)."""
+
+
 def _best_dqn(payload: dict[str, Any]) -> str | None:
     best, score = None, -np.inf
     for t in payload["trials"]:

@@ -39,9 +39,23 @@ class Profile:
 
 PROFILES = {
     "tiny": Profile(
-        "tiny", 2, 40, 20, 3, ("random:5:0.2:101",), 1, 5, 0.5, 0.2, False, None, False, "physics5", 12
+        "tiny",
+        2,
+        40,
+        20,
+        3,
+        ("random:5:0.2:101",),
+        1,
+        5,
+        0.5,
+        0.2,
+        False,
+        None,
+        False,
+        "physics5",
+        12,
     ),
-    "quick": Profile("quick", 3, 300, 25, 20, ("random:10:0.2:101",), 0, 150, 0.5, 0.3, False),
+    "quick": Profile("quick", 3, 500, 25, 20, ("random:10:0.2:101",), 0, 150, 0.5, 0.3, False),
     "full": Profile(
         "full",
         10,
