@@ -96,18 +96,22 @@ def aggregate(results: list[dict], profile: Any) -> dict[str, Any]:
         for claim in CLAIMS:
             x = [s[claim.metric] for s in dqn]
             y = [s[claim.metric] for s in ql]
+            text = claim.text
             if claim.key == "generalization":
-                x = [
+                fx = [
                     _eval(r, "heldout", "success_rate") for r in fair_groups.get(("dqn", obs), [])
-                ] or x
-                y = [
+                ]
+                fy = [
                     _eval(r, "heldout", "success_rate")
                     for r in fair_groups.get(("qlearning", obs), [])
-                ] or y
+                ]
+                fair_run = bool(fx and fy)
+                x, y = (fx, fy) if fair_run else (x, y)
+                text += " — fair protocol" if fair_run else " — literal protocol (no fair runs)"
             x = [v for v in x if not math.isnan(v)]
             y = [v for v in y if not math.isnan(v)]
             per_obs[claim.key] = {
-                "claim": claim.text,
+                "claim": text,
                 "metric": claim.metric,
                 **verdict(x, y, claim.higher_is_better),
             }
@@ -193,7 +197,7 @@ def write_report(
         "Verdict from P(DQN better than Q-learning) over seed pairs with its 95% bootstrap CI: "
         "*holds* when the CI lies above ½, *does not hold* when its upper end is at or below ½, "
         "*inconclusive* otherwise. Generalization uses the fair protocol (trained on random pairs, "
-        "evaluated on held-out pairs).",
+        "evaluated on held-out pairs) where it was run, else the paper's literal one.",
         "",
         "| claim | obs | DQN | Q-learning | P(DQN better) [95% CI] | verdict |",
         "|---|---|---|---|---|---|",
@@ -243,11 +247,9 @@ def write_report(
         ),
         "",
         "(The algorithm column reads `qlearning | <world it was trained in>`.)",
-        "",
-        "## Random maps",
-        "",
-        *_table(tables["random_maps"], MAIN_COLUMNS[:5]),
     ]
+    if tables["random_maps"]:
+        lines += ["", "## Random maps", "", *_table(tables["random_maps"], MAIN_COLUMNS[:5])]
     if tables["family"]:
         lines += [
             "",
