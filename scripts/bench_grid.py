@@ -1,6 +1,6 @@
 """Grid-world speed, all measured in one run: env vs FrozenLake, Q-learning, our DQN vs SB3's DQN.
 
-    .venv/bin/python scripts/bench_grid.py [--json FILE] [--steps N]
+.venv/bin/python scripts/bench_grid.py [--json FILE] [--steps N]
 """
 
 from __future__ import annotations
@@ -45,7 +45,12 @@ def qlearning_steps_per_s(episodes: int) -> float:
     return rows[-1]["env_steps"] / (time.perf_counter() - t0)
 
 
-DQN_BENCH = {"train_freq": 4, "batch_size": 32, "target_update_interval": 1000, "learning_starts": 1000}
+DQN_BENCH = {
+    "train_freq": 4,
+    "batch_size": 32,
+    "target_update_interval": 1000,
+    "learning_starts": 1000,
+}
 """Settings shared by both DQNs in the comparison (SB3's defaults for these four)."""
 
 
@@ -85,7 +90,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", default=None, help="write the figures to this file")
     parser.add_argument("--steps", type=int, default=20_000, help="env steps per DQN measurement")
-    parser.add_argument("--env-steps", type=int, default=200_000, help="env steps per env measurement")
+    parser.add_argument(
+        "--env-steps", type=int, default=200_000, help="env steps per env measurement"
+    )
     args = parser.parse_args()
     torch.set_num_threads(1)
 
