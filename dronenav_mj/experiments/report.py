@@ -170,6 +170,14 @@ MAIN_COLUMNS = [
 ]
 
 
+def _invocations(timing: dict[str, Any]) -> str:
+    runs = timing.get("invocations", [])
+    if len(runs) < 2:
+        return ""
+    parts = ", ".join(f"{r['wall_s']:.0f} s" for r in runs)
+    return f", summed over {len(runs)} invocations of which later ones resumed or skipped trials ({parts})"
+
+
 def write_report(
     out: Path, payload: dict[str, Any], timing: dict[str, Any], video: bool = True
 ) -> None:
@@ -183,7 +191,8 @@ def write_report(
         "",
         f"{profile['seeds']} seeds, {profile['episodes']} training episodes per run on "
         f"`{profile['map']}`, greedy evaluation every {profile['eval_every']} episodes. "
-        f"Wall time {timing['wall_s']:.0f} s with {timing['workers']} worker(s) ({timing['backend']}).",
+        f"Wall time {timing['wall_s']:.0f} s with {timing['workers']} worker(s) ({timing['backend']})"
+        f"{_invocations(timing)}.",
         "Values are mean ± std over seeds; IQM columns give the interquartile mean and its 95% "
         "stratified-bootstrap CI. A run whose greedy policy never stays solved counts as "
         f"budget + 1 episodes to solve; a failed greedy path counts as {FAILED_PATH_RATIO:g}× the optimum.",

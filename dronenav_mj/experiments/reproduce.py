@@ -226,10 +226,14 @@ def reproduce(
         **tables,
     }
     write_json(out / "results.json", payload)
+    previous = out / "timing.json"
+    history = json.loads(previous.read_text()).get("invocations", []) if previous.is_file() else []
+    history.append({"wall_s": wall, "workers": workers, "backend": backend})
     timing = {
-        "wall_s": wall,
+        "wall_s": sum(h["wall_s"] for h in history),
         "workers": workers,
         "backend": backend,
+        "invocations": history,
         "trials": {r["name"]: _timing(r) for r in results},
     }
     write_json(out / "timing.json", timing)
