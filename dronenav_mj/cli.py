@@ -86,6 +86,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start-goal", choices=["fixed", "random"], default=None)
     p.add_argument("--start", type=_cell, default=None, help="X,Y")
     p.add_argument("--goal", type=_cell, default=None, help="X,Y")
+    p.add_argument(
+        "--num-envs",
+        type=_positive_int,
+        default=None,
+        help="train from N env copies stepped together (a vector env)",
+    )
     p.add_argument("--config", type=Path, default=None, help="TOML file of run settings")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--out", type=Path, default=None, help="the new run directory")
@@ -205,7 +211,18 @@ def _load_toml(path: Path) -> dict[str, Any]:
         raise UserError(f"{path}: invalid TOML ({exc})") from None
 
 
-TOML_TOP_KEYS = {"algo", "world", "map", "episodes", "seed", "obs", "start_goal", "start", "goal"}
+TOML_TOP_KEYS = {
+    "algo",
+    "world",
+    "map",
+    "episodes",
+    "seed",
+    "obs",
+    "start_goal",
+    "start",
+    "goal",
+    "num_envs",
+}
 TOML_TABLES = {"agent", "reward", "env"}
 
 
@@ -237,6 +254,7 @@ def run_config_from_args(args: argparse.Namespace) -> Any:
         "start_goal": args.start_goal,
         "start": args.start,
         "goal": args.goal,
+        "num_envs": args.num_envs,
     }
     if args.config is not None:
         try:

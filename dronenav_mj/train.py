@@ -65,6 +65,8 @@ class RunConfig:
     env: dict[str, Any] = field(default_factory=dict)
     exclude_pairs: list[list[list[int]]] | None = None
     """Start/goal pairs never sampled in training (held out for generalization tests)."""
+    num_envs: int = 1
+    """Env copies stepped together in training (a vector env; 1 = the plain env)."""
 
     def validate(self) -> None:
         """ValueError naming the first bad field."""
@@ -78,6 +80,9 @@ class RunConfig:
             raise ValueError(f"episodes must be a positive integer, got {self.episodes!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        n = self.num_envs
+        if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 4096:
+            raise ValueError(f"num_envs must be an integer in [1, 4096], got {n!r}")
         mdp.check_obs_mode(self.obs_mode, int(self.env.get("patch_size", mdp.DEFAULT_PATCH)))
         if self.start_goal not in mdp.START_GOAL_MODES:
             raise ValueError(f"unknown start_goal {self.start_goal!r} (choose from fixed, random)")
@@ -195,6 +200,33 @@ def env_from_config(cfg: RunConfig, world: str | None = None, **overrides: Any) 
     kwargs.update(overrides)
     map_spec = kwargs.pop("map", cfg.map)
     return make_env(world, map_spec, **kwargs)
+
+
+def vector_env_from_config(cfg: RunConfig) -> gym.vector.VectorEnv:
+    """cfg.num_envs copies of the run's env as one VectorEnv with SAME_STEP autoreset."""
+    from gymnasium.vector import AutoresetMode
+
+    kwargs = {k: v for k, v in cfg.env.items() if cfg.world == "physics" or k in GRID_ENV_KEYS}
+    if kwargs.get("max_episode_steps") in (0, None):
+        kwargs.pop("max_episode_steps", None)
+    common = dict(
+        map=cfg.map,
+        obs_mode=cfg.obs_mode,
+        reward=cfg.reward or None,
+        start_goal=cfg.start_goal,
+        start=cfg.start,
+        goal=cfg.goal,
+        exclude_pairs=cfg.exclude_pairs,
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        **kwargs,
+    )
+    if cfg.world == "physics":
+        from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
+
+        return QuadNavVectorEnv(cfg.num_envs, **common)
+    from dronenav_mj.envs.grid_vector import GridNavVectorEnv
+
+    return GridNavVectorEnv(cfg.num_envs, **common)
 
 
 EpisodeHook = Callable[[dict[str, Any]], None]
@@ -453,6 +485,8 @@ def train_run(
             raise ValueError(f"{out}: no interrupted run to resume ({tmp / CHECKPOINT} not found)")
         cfg = load_run_config(tmp)
     assert cfg is not None
+    if cfg.num_envs > 1 and (on_episode is not None or resume):
+        raise ValueError("vector training (num_envs > 1) has no per-episode hooks or resume yet")
     cfg.validate()
     grid = load_map(cfg.map, cfg.start, cfg.goal)
     env = env_from_config(cfg)
@@ -492,7 +526,14 @@ def train_run(
                 save_checkpoint(tmp / CHECKPOINT, payload)
 
         t0 = time.perf_counter()
-        fit(agent, env, cfg.episodes, cfg.seed, hook, progress, rows, wall_offset)
+        if cfg.num_envs > 1:
+            venv = vector_env_from_config(cfg)
+            try:
+                rows = fit_vector(agent, venv, cfg.episodes, cfg.seed, progress)
+            finally:
+                venv.close()
+        else:
+            fit(agent, env, cfg.episodes, cfg.seed, hook, progress, rows, wall_offset)
         wall = time.perf_counter() - t0 + wall_offset
         atomic_write_bytes(tmp / "metrics.csv", metrics_csv(rows).encode())
         save_checkpoint(tmp / "agent.pt", agent.state_dict())

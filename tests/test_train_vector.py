@@ -1,5 +1,8 @@
 """Training from vector envs: DQN and Q-learning collect from B copies per step and still learn."""
 
+import csv
+import json
+
 import numpy as np
 import pytest
 from agent_helpers import SMALL_MAP
@@ -7,6 +10,7 @@ from gymnasium.vector import AutoresetMode
 
 from dronenav_mj.agents.base import EnvSpec
 from dronenav_mj.agents.registry import make_agent
+from dronenav_mj.cli import main
 from dronenav_mj.envs.grid import GridNavEnv
 from dronenav_mj.envs.grid_vector import GridNavVectorEnv
 from dronenav_mj.evaluate import agent_policy, rollout
@@ -45,3 +49,30 @@ def test_vector_training_needs_same_step_autoreset():
     agent = make_agent("qlearning", EnvSpec.of_env(env), seed=0)
     with pytest.raises(ValueError, match="SAME_STEP"):
         fit_vector(agent, GridNavVectorEnv(2, SMALL_MAP), 5, seed=0)
+
+
+def test_cli_trains_from_a_vector_env(tmp_path):
+    map_path = tmp_path / "small.txt"
+    map_path.write_text(SMALL_MAP.to_text())
+    out = tmp_path / "run"
+    args = [
+        "train",
+        "--algo",
+        "qlearning",
+        "--map",
+        str(map_path),
+        "--episodes",
+        "300",
+        "--num-envs",
+        "4",
+        "--seed",
+        "0",
+        "--out",
+        str(out),
+        "--no-progress",
+    ]
+    assert main(args) == 0
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert len(rows) == 300 and all(int(r["env_steps"]) % 4 == 0 for r in rows)
+    assert main(["eval", str(out), "--episodes", "1"]) == 0
+    assert json.loads((out / "eval.json").read_text())["success_rate"] == 1.0
