@@ -34,6 +34,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from dronenav_mj import mdp
+from dronenav_mj.envs.vector_info import check_actions, masked, parse_autoreset_mode
 from dronenav_mj.maps import Cell, GridMap
 
 # Outcome codes, ordered so that `code <= COLLISION` means "terminated"; RESET marks a copy whose
@@ -183,11 +184,7 @@ class GridNavVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if render_mode is not None:
             raise ValueError("GridNavVectorEnv does not render; use GridNavEnv for frames")
-        try:
-            self.autoreset_mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            names = ", ".join(m.value for m in AutoresetMode)
-            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r} ({names})") from None
+        self.autoreset_mode = parse_autoreset_mode(autoreset_mode)
         self.task = mdp.NavTask(
             map,
             obs_mode,
@@ -434,39 +431,13 @@ class GridNavVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------ step
 
-    def _check_actions(self, actions: Any) -> np.ndarray:
-        """The actions as an intp array of shape (B,), or ValueError naming the bad value."""
-        a = np.asarray(actions)
-        b = self.num_envs
-        if a.shape != (b,):
-            if a.size != b or b != 1:
-                raise ValueError(f"actions must have shape ({b},), got {a.shape}")
-            a = a.reshape(1)
-        if a.dtype != np.intp:
-            if a.dtype.kind not in "iu":
-                try:
-                    ai = a.astype(np.intp)
-                except (TypeError, ValueError):
-                    raise ValueError(f"actions must be integers in 0..3, got {a!r}") from None
-                if not np.array_equal(ai, a):
-                    raise ValueError(f"actions must be integers in 0..3, got {a!r}")
-                a = ai
-            elif a.dtype.kind == "u" or a.dtype.itemsize > np.dtype(np.intp).itemsize:
-                if a.max() > 3:
-                    raise ValueError(f"actions must be integers in 0..3, got {a.max()!r}")
-            a = a.astype(np.intp)
-        if (a.view(np.uintp) > 3).any():  # negatives wrap to huge values
-            bad = a[(a < 0) | (a > 3)][0]
-            raise ValueError(f"actions must be integers in 0..3, got {bad!r}")
-        return a
-
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One action per copy; finished copies are reset per `autoreset_mode`."""
         if not self._was_reset:
             raise RuntimeError("call reset() before step()")
-        a = self._check_actions(actions)
+        a = check_actions(actions, self.num_envs)
         lk = self._lk
         mode = self.autoreset_mode
         if mode == AutoresetMode.DISABLED and self._needs_reset.any():
@@ -566,13 +537,13 @@ class GridNavVectorEnv(VectorEnv):
         info: dict[str, Any] = {
             "final_obs": final_obs,
             "_final_obs": done.copy(),
-            "final_info": _masked(values, done),
+            "final_info": masked(values, done),
             "_final_info": done.copy(),
         }
         self._reset_copies(idx)
         obs[idx] = self._reset_obs(idx)
         if idx.size < self.num_envs:
-            info.update(_masked({k: values[k] for k in values if k not in RESET_INFO_KEYS}, ~done))
+            info.update(masked({k: values[k] for k in values if k not in RESET_INFO_KEYS}, ~done))
         everyone = np.ones(self.num_envs, dtype=bool)
         info["cell"], info["_cell"] = lk.xy.take(self._obs_cell, axis=0), everyone
         info["distance"], info["_distance"] = self._dist.copy(), everyone.copy()
@@ -613,14 +584,3 @@ class GridNavVectorEnv(VectorEnv):
 
 
 _NONE = np.zeros(0, dtype=np.intp)
-
-
-def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
-    """Info entries with their `_key` masks, zeroed where `mask` is False (vector convention)."""
-    info: dict[str, np.ndarray] = {}
-    off = (~mask).nonzero()[0]
-    for key, value in values.items():
-        value = value.copy()
-        value[off] = 0
-        info[key], info["_" + key] = value, mask.copy()
-    return info

@@ -77,6 +77,7 @@ from dronenav_mj.envs.physics import (
     SETTLE_SPEED,
     _check_scalar,
 )
+from dronenav_mj.envs.vector_info import check_actions, masked, parse_autoreset_mode
 from dronenav_mj.maps import Cell, GridMap
 from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.batch_scene import MAX_WORLDS, BatchScene, build_batch_scene
@@ -164,11 +165,7 @@ class QuadNavVectorEnv(VectorEnv):
                 raise ValueError(f"{name} must be at most {upper}, got {value!r}")
         if render_mode is not None:
             raise ValueError("QuadNavVectorEnv does not render; use QuadNavEnv for frames")
-        try:
-            self.autoreset_mode = AutoresetMode(autoreset_mode)
-        except ValueError:
-            names = ", ".join(m.value for m in AutoresetMode)
-            raise ValueError(f"unknown autoreset_mode {autoreset_mode!r} ({names})") from None
+        self.autoreset_mode = parse_autoreset_mode(autoreset_mode)
         self.wind = _check_scalar("wind", wind)
         self.gust = _check_scalar("gust", gust)
         self.mass_jitter = _check_scalar("mass_jitter", mass_jitter, upper=1.0)
@@ -411,34 +408,13 @@ class QuadNavVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------ step
 
-    def _check_actions(self, actions: Any) -> np.ndarray:
-        """The actions as an intp array of shape (B,), or ValueError naming the bad value."""
-        a = np.asarray(actions)
-        b = self.num_envs
-        if a.shape != (b,):
-            if a.size != b or b != 1:
-                raise ValueError(f"actions must have shape ({b},), got {a.shape}")
-            a = a.reshape(1)
-        if a.dtype.kind not in "iu":
-            try:
-                ai = a.astype(np.intp)
-            except (TypeError, ValueError):
-                raise ValueError(f"actions must be integers in 0..3, got {a!r}") from None
-            if not np.array_equal(ai, a):
-                raise ValueError(f"actions must be integers in 0..3, got {a!r}")
-            a = ai
-        bad = (a < 0) | (a > 3)
-        if bad.any():
-            raise ValueError(f"actions must be integers in 0..3, got {a[bad][0]!r}")
-        return a.astype(np.intp)
-
     def step(
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One grid action per copy, flown together; finished copies reset per `autoreset_mode`."""
         if not self._was_reset:
             raise RuntimeError("call reset() before step()")
-        a = self._check_actions(actions)
+        a = check_actions(actions, self.num_envs)
         b = self.num_envs
         mode = self.autoreset_mode
         if mode == AutoresetMode.DISABLED and self._needs_reset.any():
@@ -470,8 +446,8 @@ class QuadNavVectorEnv(VectorEnv):
                 info = self._same_step_reset(obs, values, every, done)
                 self._needs_reset[:] = False
                 return obs, reward, terminated, truncated, info
-        info: dict[str, Any] = _masked(values, stepped)
-        info.update(_masked(every, np.ones(b, dtype=bool)))
+        info: dict[str, Any] = masked(values, stepped)
+        info.update(masked(every, np.ones(b, dtype=bool)))
         if resetting is not None and resetting.any():
             info["goal"], info["_goal"] = self._goal_info(resetting)
         self._needs_reset = terminated | truncated
@@ -878,7 +854,7 @@ class QuadNavVectorEnv(VectorEnv):
         """Reset info: cell (the start), goal, distance and sim_time of the copies in `mask`."""
         every = self._empty_every()
         self._fill_reset_every(every, np.flatnonzero(mask))
-        info = _masked(every, mask)
+        info = masked(every, mask)
         info["goal"], info["_goal"] = self._goal_info(mask)
         return info
 
@@ -896,14 +872,14 @@ class QuadNavVectorEnv(VectorEnv):
         info: dict[str, Any] = {
             "final_obs": final_obs,
             "_final_obs": done.copy(),
-            "final_info": _masked({**values, **every}, done),
+            "final_info": masked({**values, **every}, done),
             "_final_info": done.copy(),
         }
         obs[idx] = self._reset_copies(idx, [{} for _ in idx])
         self._fill_reset_every(every, idx)
         if idx.size < self.num_envs:
-            info.update(_masked(values, ~done))
-        info.update(_masked(every, np.ones(self.num_envs, dtype=bool)))
+            info.update(masked(values, ~done))
+        info.update(masked(every, np.ones(self.num_envs, dtype=bool)))
         info["goal"], info["_goal"] = self._goal_info(done)
         return info
 
@@ -924,14 +900,3 @@ def _bad_rows(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore"):
         good = (np.abs(qpos) <= BAD_VALUE).all(axis=1) & (np.abs(qvel) <= BAD_VALUE).all(axis=1)
     return ~good
-
-
-def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
-    """Info entries with their `_key` masks, zeroed (None) where `mask` is False."""
-    info: dict[str, np.ndarray] = {}
-    off = np.flatnonzero(~mask)
-    for key, value in values.items():
-        value = value.copy()
-        value[off] = None if value.dtype == object else 0
-        info[key], info["_" + key] = value, mask.copy()
-    return info
