@@ -35,6 +35,10 @@ class Profile:
     map: str = "paper10"
     physics_eval_steps: int = 0
     """Time limit of physics evaluations (0: the env's 4·N² default)."""
+    fair_obs: tuple[str, ...] = ("paper", "relative")
+    """Observations the fair generalization protocol (random training pairs) runs with."""
+    random_obs: tuple[str, ...] = ("paper", "relative")
+    """Observations of the random-map runs."""
 
 
 PROFILES = {
@@ -55,7 +59,21 @@ PROFILES = {
         "physics5",
         12,
     ),
-    "quick": Profile("quick", 3, 500, 25, 20, ("random:10:0.2:101",), 0, 150, 0.5, 0.3, False),
+    "quick": Profile(
+        "quick",
+        3,
+        500,
+        25,
+        20,
+        ("random:10:0.2:101",),
+        0,
+        150,
+        0.5,
+        0.3,
+        False,
+        fair_obs=("relative",),
+        random_obs=("relative",),
+    ),
     "full": Profile(
         "full",
         10,
@@ -119,8 +137,8 @@ def build_trials(profile: Profile) -> list[Trial]:
                 run = dict(algo=algo, map=map_name, episodes=profile.episodes, seed=s, obs_mode=obs)
                 tags = dict(group="main", algo=algo, obs=obs, seed=s)
                 add(f"main-{algo}-{obs}-s{s}", run, common_evals, tags)
-        if profile.name == "quick" and obs == "paper":
-            continue  # the fair protocol with the paper's observation runs in --full only
+        if obs not in profile.fair_obs:
+            continue
         for algo in GRID_ALGOS:
             for s in seeds:
                 run = dict(
@@ -150,7 +168,7 @@ def build_trials(profile: Profile) -> list[Trial]:
     for m in range(profile.random_maps):
         spec = f"random:{grid.size}:0.2:{200 + m}"
         for algo in GRID_ALGOS:
-            for obs in ("relative",) if profile.name == "quick" else ("paper", "relative"):
+            for obs in profile.random_obs:
                 run = dict(algo=algo, map=spec, episodes=profile.episodes, seed=m, obs_mode=obs)
                 tags = dict(group="random", algo=algo, obs=obs, seed=m, map=spec)
                 add(f"random{m}-{algo}-{obs}", run, [EvalSpec("train_pair")], tags)

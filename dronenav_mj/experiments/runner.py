@@ -300,11 +300,3 @@ def _run_ray(dicts: list[dict], out_dir: str, address: str | None, progress: boo
     finally:
         if started:
             ray.shutdown()
-
-
-def finite(value: Any) -> float | None:
-    """A float, or None for missing/NaN values."""
-    if value is None:
-        return None
-    value = float(value)
-    return value if math.isfinite(value) else None
