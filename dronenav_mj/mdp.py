@@ -19,6 +19,8 @@ MOVES: tuple[Cell, ...] = NEIGHBOURS
 
 GOAL, COLLISION, OFF_GRID, MOVE = "goal", "collision", "off_grid", "move"
 OUTCOMES = (GOAL, COLLISION, OFF_GRID, MOVE)
+DISPLACING = frozenset((GOAL, MOVE))
+"""Outcomes after which the drone is in a new cell (the distance, and shaping, can change)."""
 
 OBS_MODES = ("paper", "relative", "patch")
 DEFAULT_PATCH = 5
@@ -112,7 +114,7 @@ def step_reward_and_info(
 ) -> tuple[float, bool, dict]:
     """Reward, terminated flag and the shared `info` of one step, given its outcome."""
     d_before = manhattan(cell_before, goal)
-    d_after = manhattan(cell_after, goal) if outcome in (MOVE, GOAL) else d_before
+    d_after = manhattan(cell_after, goal) if outcome in DISPLACING else d_before
     base = outcome_reward(cfg, outcome)
     shaping = cfg.distance_shaping * (d_before - d_after)
     info = {

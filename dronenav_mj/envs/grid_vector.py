@@ -41,7 +41,7 @@ from dronenav_mj.maps import Cell, GridMap
 # step call only resets it (NEXT_STEP autoreset): no reward, no step info.
 GOAL, COLLISION, OFF_GRID, MOVE, RESET = 0, 1, 2, 3, 4
 CODE_OUTCOMES = (mdp.GOAL, mdp.COLLISION, mdp.OFF_GRID, mdp.MOVE)
-KEEPS_DISTANCE = np.array([False, True, True, False, True])
+KEEPS_DISTANCE = np.array([o not in mdp.DISPLACING for o in CODE_OUTCOMES] + [True])
 """Whether the distance to the goal is unchanged after an outcome code (the drone stays put)."""
 
 STEP_INFO_KEYS = (
