@@ -17,7 +17,15 @@ import numpy as np
 
 from dronenav_mj.maps import Cell, GridMap
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "models"
+
+def _models_dir() -> Path:
+    """models/ of a source checkout, else the copy a wheel installs as dronenav_mj/models."""
+    package = Path(__file__).resolve().parents[1]
+    source = package.parent / "models"
+    return source if (source / "quadrotor.xml").is_file() else package / "models"
+
+
+MODELS_DIR = _models_dir()
 QUADROTOR_XML = MODELS_DIR / "quadrotor.xml"
 DRONE_PREFIX = "drone/"
 DRONE_BODY = DRONE_PREFIX + "quadrotor"
