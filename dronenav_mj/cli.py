@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -76,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train an agent and write a run directory")
     p.add_argument(
-        "--algo", default=None, help="qlearning, dqn, double-dqn, dueling-dqn, anidvn, ..."
+        "--algo", default=None, help="qlearning, dqn, ... (`dronenav-mj algos` lists them all)"
     )
     p.add_argument("--world", choices=["grid", "physics"], default=None)
     p.add_argument("--map", default=None, help="built-in name, random:N:DENSITY:SEED or a file")
@@ -161,6 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--no-progress", action="store_true")
 
+    sub.add_parser("algos", help="list the algorithms (built-in and plugins) and their settings")
+
     p = sub.add_parser("maps", help="list or show maps")
     msub = p.add_subparsers(dest="maps_command", required=True)
     msub.add_parser("list", help="list the built-in maps")
@@ -185,6 +188,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "reproduce": cmd_reproduce,
             "sweep": cmd_sweep,
             "maps": cmd_maps,
+            "algos": cmd_algos,
         }[args.command]
         return handler(args)
     except (UserError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
@@ -194,6 +198,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("dronenav-mj: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `dronenav-mj algos | head`: the reader left, nothing is wrong
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 def _load_toml(path: Path) -> dict[str, Any]:
@@ -464,4 +471,19 @@ def cmd_maps(args: argparse.Namespace) -> int:
     print(grid.to_text(), end="")
     print(f"size {grid.size}x{grid.size}, {len(grid.obstacles)} obstacles")
     print(f"start {grid.start}, goal {grid.goal}, A* optimal length {info['optimal_length']}")
+    return 0
+
+
+def cmd_algos(args: argparse.Namespace) -> int:
+    """`algos`: every algorithm name, where it comes from, and its `--set` keys with defaults."""
+    from dataclasses import fields
+
+    from dronenav_mj.agents.registry import REGISTRY, known_algos
+
+    for name in known_algos():
+        config_cls, agent_cls, preset = REGISTRY[name]
+        defaults = {f.name: getattr(config_cls(), f.name) for f in fields(config_cls)}
+        settings = " ".join(f"{k}={v}" for k, v in {**defaults, **preset}.items())
+        print(f"{name:<14} {agent_cls.__module__}.{agent_cls.__qualname__}")
+        print(f"{'':<14} {settings}")
     return 0

@@ -320,10 +320,8 @@ def fit_vector(
 
     if envs.metadata.get("autoreset_mode") != AutoresetMode.SAME_STEP:
         raise ValueError("fit_vector needs a vector env with autoreset_mode=SAME_STEP")
-    if envs.num_envs > 1 and getattr(getattr(agent, "config", None), "n_step", 1) > 1:
-        raise ValueError("n-step returns are collected per env stream; use one copy or n_step=1")
-    if envs.num_envs > 1 and agent.algo in ("anidvn", "ac", "ac-ani", "ac-dvn"):
-        raise ValueError(f"{agent.algo} learns from one on-policy stream; use a single env")
+    if envs.num_envs > 1 and getattr(agent, "single_stream", False):
+        raise ValueError(f"{agent.algo} learns from one stream of transitions; use a single env")
     b = envs.num_envs
     obs, _ = envs.reset(seed=seed)
     ret, length, off = np.zeros(b), np.zeros(b, dtype=np.int64), np.zeros(b, dtype=np.int64)

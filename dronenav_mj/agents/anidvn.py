@@ -304,6 +304,9 @@ def _weights(module: nn.Module) -> dict[str, torch.Tensor]:
 class ANIDVNAgent:
     """On-policy actor-critic with an evidential actor, ANI exploration and DVN multi-horizon value."""
 
+    single_stream = True
+    """On-policy rollouts are one episode's consecutive steps (fit_vector refuses B > 1)."""
+
     def __init__(
         self,
         spec: EnvSpec,

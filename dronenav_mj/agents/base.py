@@ -59,7 +59,11 @@ class EnvSpec:
 
 @runtime_checkable
 class Agent(Protocol):
-    """Act (greedy or exploring), learn from a transition, report per-episode stats, save/load."""
+    """Act (greedy or exploring), learn from a transition, report per-episode stats, save/load.
+
+    Optional: a true `single_stream` attribute says the agent needs one env's consecutive
+    transitions (on-policy rollouts, n-step windows), so vector training refuses it.
+    """
 
     algo: str
     spec: EnvSpec

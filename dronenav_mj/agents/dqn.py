@@ -229,6 +229,11 @@ class DQNAgent:
     # ------------------------------------------------------------ acting
 
     @property
+    def single_stream(self) -> bool:
+        """n-step windows assume consecutive transitions of one episode (fit_vector refuses B > 1)."""
+        return self.config.n_step > 1
+
+    @property
     def epsilon(self) -> float:
         """Exploration rate at the current env step."""
         c = self.config

@@ -137,14 +137,6 @@ class QLearningAgent:
 
         `full=True` adds the numpy RNG state so training resumes bit-identically.
         """
-        keys = np.frombuffer(b"".join(self.table), dtype=np.int16).reshape(
-            len(self.table), self.spec.obs_dim
-        )
-        values = (
-            np.stack(list(self.table.values()))
-            if self.table
-            else np.zeros((0, self.spec.n_actions))
-        )
         state: dict[str, Any] = {
             "algo": self.algo,
             "spec": self.spec.to_dict(),
@@ -152,8 +144,7 @@ class QLearningAgent:
             "seed": self.seed,
             "episodes": self.episodes,
             "steps": self.steps,
-            "keys": torch.from_numpy(keys.copy()),
-            "values": torch.from_numpy(values),
+            **table_state(self.table, self.spec),
         }
         if full:
             state["rng"] = self.rng.bit_generator.state
@@ -163,16 +154,26 @@ class QLearningAgent:
         """Restore from state_dict(); CheckpointError if it is for other cell features."""
         check_spec(state.get("spec"), self.spec, same_cells=True)
         try:
-            keys = state["keys"].numpy().astype(np.int16)
-            values = state["values"].numpy().astype(np.float64)
-            if keys.shape != (len(values), self.spec.obs_dim) or values.shape[1:] != (
-                self.spec.n_actions,
-            ):
-                raise ValueError(f"table of shape {keys.shape} / {values.shape}")
-            self.table = {k.tobytes(): v.copy() for k, v in zip(keys, values)}
+            self.table = table_from_state(state, self.spec)
             self.episodes = int(state["episodes"])
             self.steps = int(state["steps"])
             if "rng" in state:
                 self.rng.bit_generator.state = state["rng"]
         except (KeyError, AttributeError, TypeError, ValueError) as exc:
             raise CheckpointError(f"bad Q-table checkpoint ({exc})") from None
+
+
+def table_state(table: dict[bytes, np.ndarray], spec: EnvSpec) -> dict[str, torch.Tensor]:
+    """A Q-table keyed by obs_key as "keys" (int16 features) and "values" (float64) tensors."""
+    keys = np.frombuffer(b"".join(table), dtype=np.int16).reshape(len(table), spec.obs_dim)
+    values = np.stack(list(table.values())) if table else np.zeros((0, spec.n_actions))
+    return {"keys": torch.from_numpy(keys.copy()), "values": torch.from_numpy(values)}
+
+
+def table_from_state(state: dict[str, Any], spec: EnvSpec) -> dict[bytes, np.ndarray]:
+    """Inverse of table_state (KeyError, AttributeError or ValueError on a broken state)."""
+    keys = state["keys"].numpy().astype(np.int16)
+    values = state["values"].numpy().astype(np.float64)
+    if keys.shape != (len(values), spec.obs_dim) or values.shape[1:] != (spec.n_actions,):
+        raise ValueError(f"table of shape {keys.shape} / {values.shape}")
+    return {k.tobytes(): v.copy() for k, v in zip(keys, values)}
