@@ -309,11 +309,18 @@ def fit_vector(
     episodes: int,
     seed: int,
     progress: bool = False,
+    on_episode: EpisodeHook | None = None,
+    checkpoint: Callable[[list[dict[str, Any]], dict[str, Any]], None] | None = None,
+    checkpoint_every: int = 0,
+    resume: tuple[list[dict[str, Any]], dict[str, Any]] | None = None,
 ) -> list[dict[str, Any]]:
     """Train from B env copies per step (SAME_STEP autoreset); one row per finished episode.
 
     Each copy's transition is handed to the agent as it happens, so updates per env step
     (the replay ratio, gradient_steps / train_freq for DQN) are the agent's own config.
+    After the step in which the episode count passes a multiple of `checkpoint_every`,
+    `checkpoint(rows, loop)` receives the loop state (env snapshot, current observations,
+    running episode sums); `resume=(rows, loop)` continues from it.
     """
     from gymnasium.vector import AutoresetMode
     from tqdm import tqdm
@@ -323,12 +330,27 @@ def fit_vector(
     if envs.num_envs > 1 and getattr(agent, "single_stream", False):
         raise ValueError(f"{agent.algo} learns from one stream of transitions; use a single env")
     b = envs.num_envs
-    obs, _ = envs.reset(seed=seed)
     ret, length, off = np.zeros(b), np.zeros(b, dtype=np.int64), np.zeros(b, dtype=np.int64)
-    rows: list[dict[str, Any]] = []
-    env_steps, t0 = 0, time.perf_counter()
-    bar = tqdm(total=episodes, disable=not progress, desc=f"{agent.algo} x{b}", unit="ep")
+    if resume is None:
+        rows: list[dict[str, Any]] = []
+        obs, _ = envs.reset(seed=seed)
+        env_steps, wall_offset = 0, 0.0
+    else:
+        rows, loop = [dict(r) for r in resume[0]], resume[1]
+        envs.unwrapped.load_state_dict(loop["env"])
+        obs = np.array(loop["obs"], dtype=envs.single_observation_space.dtype)
+        ret[:], length[:], off[:] = loop["return"], loop["length"], loop["off_grid"]
+        env_steps, wall_offset = int(loop["env_steps"]), float(loop["wall_s"])
+    t0 = time.perf_counter() - wall_offset
+    bar = tqdm(
+        total=episodes,
+        initial=len(rows),
+        disable=not progress,
+        desc=f"{agent.algo} x{b}",
+        unit="ep",
+    )
     while len(rows) < episodes:
+        before = len(rows)
         actions = np.array([agent.act(o, explore=True) for o in obs], dtype=np.int64)
         nxt, reward, terminated, truncated, info = envs.step(actions)
         done = terminated | truncated
@@ -349,25 +371,38 @@ def fit_vector(
         off += np.where(done, final.get("off_grid", False), info.get("off_grid", False))
         for i in np.flatnonzero(done):
             stats = agent.end_episode()
-            rows.append(
-                {
-                    "episode": len(rows) + 1,
-                    "env_steps": env_steps,
-                    "return": round(float(ret[i]), 6),
-                    "length": int(length[i]),
-                    "success": int(bool(final["is_success"][i])),
-                    "collision": int(bool(final["collision"][i])),
-                    "off_grid": int(off[i]),
-                    "epsilon": _plain(stats.get("epsilon", math.nan)),
-                    "loss": _plain(stats.get("loss", math.nan)),
-                    "wall_s": round(time.perf_counter() - t0, 4),
-                }
-            )
+            row = {
+                "episode": len(rows) + 1,
+                "env_steps": env_steps,
+                "return": round(float(ret[i]), 6),
+                "length": int(length[i]),
+                "success": int(bool(final["is_success"][i])),
+                "collision": int(bool(final["collision"][i])),
+                "off_grid": int(off[i]),
+                "epsilon": _plain(stats.get("epsilon", math.nan)),
+                "loss": _plain(stats.get("loss", math.nan)),
+                "wall_s": round(time.perf_counter() - t0, 4),
+            }
+            rows.append(row)
+            if on_episode is not None:
+                on_episode(row)
             ret[i], length[i], off[i] = 0.0, 0, 0
             bar.update(1)
             if len(rows) == episodes:
                 break
         obs = nxt
+        every = checkpoint_every
+        if checkpoint and every and before // every < len(rows) // every and len(rows) < episodes:
+            loop = {
+                "env": envs.unwrapped.state_dict(),
+                "obs": obs.tolist(),
+                "return": ret.tolist(),
+                "length": length.tolist(),
+                "off_grid": off.tolist(),
+                "env_steps": env_steps,
+                "wall_s": time.perf_counter() - t0,
+            }
+            checkpoint(rows, loop)
     bar.close()
     return rows
 
@@ -471,7 +506,7 @@ def train_run(
     saved config wins) and ends with the same metrics and policy as an uninterrupted run.
     """
     from dronenav_mj import __version__
-    from dronenav_mj.agents.base import load_checkpoint
+    from dronenav_mj.agents.base import CheckpointError, load_checkpoint
     from dronenav_mj.agents.registry import make_agent
 
     out = Path(out)
@@ -483,8 +518,6 @@ def train_run(
             raise ValueError(f"{out}: no interrupted run to resume ({tmp / CHECKPOINT} not found)")
         cfg = load_run_config(tmp)
     assert cfg is not None
-    if cfg.num_envs > 1 and (on_episode is not None or resume):
-        raise ValueError("vector training (num_envs > 1) has no per-episode hooks or resume yet")
     cfg.validate()
     grid = load_map(cfg.map, cfg.start, cfg.goal)
     env = env_from_config(cfg)
@@ -493,6 +526,8 @@ def train_run(
     wall_offset = 0.0
     if resume:
         state = load_checkpoint(tmp / CHECKPOINT)
+        if (cfg.num_envs > 1) != ("vector" in state):
+            raise CheckpointError(f"{tmp / CHECKPOINT}: checkpoint does not match num_envs")
         agent.load_state_dict(state["agent"])
         rows = [dict(r) for r in state["rows"]]
         wall_offset = float(state["wall_s"])
@@ -509,25 +544,39 @@ def train_run(
             config["version"] = __version__
             write_json(tmp / "config.json", config)
 
+        def save(done: list[dict[str, Any]], wall_s: float, **extra: Any) -> None:
+            payload = {
+                "algo": agent.algo,
+                "agent": agent.state_dict(full=True),
+                "rows": done,
+                "env_rng": env.unwrapped.np_random.bit_generator.state,
+                "wall_s": wall_s,
+                **extra,
+            }
+            save_checkpoint(tmp / CHECKPOINT, payload)
+
         def hook(row: dict[str, Any]) -> None:
             if on_episode is not None:
                 on_episode(row, agent)
             episode = row["episode"]
             if checkpoint_every and episode % checkpoint_every == 0 and episode < cfg.episodes:
-                payload = {
-                    "algo": agent.algo,
-                    "agent": agent.state_dict(full=True),
-                    "rows": rows,
-                    "env_rng": env.unwrapped.np_random.bit_generator.state,
-                    "wall_s": row["wall_s"],
-                }
-                save_checkpoint(tmp / CHECKPOINT, payload)
+                save(rows, row["wall_s"])
 
         t0 = time.perf_counter()
         if cfg.num_envs > 1:
             venv = vector_env_from_config(cfg)
             try:
-                rows = fit_vector(agent, venv, cfg.episodes, cfg.seed, progress)
+                rows = fit_vector(
+                    agent,
+                    venv,
+                    cfg.episodes,
+                    cfg.seed,
+                    progress,
+                    on_episode=None if on_episode is None else lambda row: on_episode(row, agent),
+                    checkpoint=lambda done, loop: save(done, loop["wall_s"], vector=loop),
+                    checkpoint_every=checkpoint_every,
+                    resume=(rows, state["vector"]) if resume else None,
+                )
             finally:
                 venv.close()
         else:

@@ -18,7 +18,7 @@ from dronenav_mj.train import CHECKPOINT, partial_dir
 TINY = "....G\n.#.#.\n.#...\n...#.\nS....\n"
 
 
-def train_cmd(map_path: Path, out: Path, algo: str) -> list[str]:
+def train_cmd(map_path: Path, out: Path, algo: str, num_envs: int = 1) -> list[str]:
     return [
         sys.executable,
         "-m",
@@ -41,6 +41,8 @@ def train_cmd(map_path: Path, out: Path, algo: str) -> list[str]:
         "--no-progress",
         "--start-goal",
         "random",
+        "--num-envs",
+        str(num_envs),
     ]
 
 
@@ -79,15 +81,19 @@ def kill_after_checkpoints(cmd: list[str], out: Path, checkpoints: int, extra_de
     proc.wait()
 
 
-@pytest.mark.parametrize("algo", ["dqn", "qlearning"])
-def test_sigkill_then_resume_equals_uninterrupted(tmp_path: Path, algo: str):
+@pytest.mark.parametrize(
+    "algo, num_envs", [("dqn", 1), ("qlearning", 1), ("dqn", 4), ("qlearning", 4)]
+)
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path: Path, algo: str, num_envs: int):
     map_path = tmp_path / "tiny.txt"
     map_path.write_text(TINY)
     ref = tmp_path / "ref"
-    subprocess.run(train_cmd(map_path, ref, algo), check=True, capture_output=True, timeout=300)
+    cmd = train_cmd(map_path, ref, algo, num_envs)
+    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    resumed = 0
     for i, (checkpoints, delay) in enumerate([(1, 0.0), (3, 0.05), (6, 0.01)]):
         out = tmp_path / f"killed{i}"
-        kill_after_checkpoints(train_cmd(map_path, out, algo), out, checkpoints, delay)
+        kill_after_checkpoints(train_cmd(map_path, out, algo, num_envs), out, checkpoints, delay)
         if not (out / "agent.pt").exists():
             assert (partial_dir(out) / CHECKPOINT).is_file()
             done = subprocess.run(
@@ -105,9 +111,11 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path: Path, algo: str):
                 timeout=300,
             )
             assert done.returncode == 0, done.stderr
+            resumed += 1
         assert metrics_without_wall(out) == metrics_without_wall(ref)
         assert greedy_actions(out) == greedy_actions(ref)
         assert not partial_dir(out).exists()
+    assert resumed >= 2  # the kills landed mid-run
 
 
 def test_fresh_train_refuses_to_clobber_an_interrupted_run(tmp_path: Path):

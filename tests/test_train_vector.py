@@ -76,3 +76,33 @@ def test_cli_trains_from_a_vector_env(tmp_path):
     assert len(rows) == 300 and all(int(r["env_steps"]) % 4 == 0 for r in rows)
     assert main(["eval", str(out), "--episodes", "1"]) == 0
     assert json.loads((out / "eval.json").read_text())["success_rate"] == 1.0
+
+
+class _Stop(Exception):
+    pass
+
+
+@pytest.mark.parametrize("world", ["grid", "physics"])
+def test_vector_run_resumes_bit_identically(tmp_path, world):
+    from dronenav_mj.train import RunConfig, partial_dir, train_run
+
+    cfg = RunConfig(algo="qlearning", world=world, map="physics5", episodes=24, seed=2, num_envs=3)
+    cfg.agent = {"epsilon_decay_episodes": "12"}
+    if world == "physics":
+        cfg.env = {"wind": 0.3, "gust": 0.2, "sensor_noise": 0.01}  # every RNG stream in use
+    train_run(cfg, tmp_path / "ref", progress=False, checkpoint_every=5)
+
+    def stop(row, agent):
+        if row["episode"] == 17:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        train_run(cfg, tmp_path / "cut", progress=False, on_episode=stop, checkpoint_every=5)
+    assert (partial_dir(tmp_path / "cut") / "checkpoint.pt").is_file()
+    train_run(None, tmp_path / "cut", progress=False, resume=True, checkpoint_every=5)
+
+    def metrics(run):
+        with (run / "metrics.csv").open() as fh:
+            return [{k: v for k, v in r.items() if k != "wall_s"} for r in csv.DictReader(fh)]
+
+    assert metrics(tmp_path / "cut") == metrics(tmp_path / "ref")

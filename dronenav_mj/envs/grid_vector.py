@@ -34,7 +34,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from dronenav_mj import mdp
-from dronenav_mj.envs.vector_info import check_actions, masked, parse_autoreset_mode
+from dronenav_mj.envs.vector_info import (
+    check_actions,
+    masked,
+    parse_autoreset_mode,
+    restore,
+    snapshot,
+)
 from dronenav_mj.maps import Cell, GridMap
 
 # Outcome codes, ordered so that `code <= COLLISION` means "terminated"; RESET marks a copy whose
@@ -234,6 +240,17 @@ class GridNavVectorEnv(VectorEnv):
         self._was_reset = False
 
     # ------------------------------------------------------------ public state
+
+    _STATE_ARRAYS = ("_pos", "_gpos", "_gx", "_gy", "_dist", "_steps", "_obs_cell", "_needs_reset")
+    _STATE_VALUES = ("_all_fixed_goal", "_was_reset")
+
+    def state_dict(self) -> dict[str, Any]:
+        """The copies' state between two steps, with the RNG (resume checkpoints)."""
+        return snapshot(self, self._STATE_ARRAYS, self._STATE_VALUES)
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue from state_dict() of an env built with the same arguments."""
+        restore(self, state, self._STATE_ARRAYS, self._STATE_VALUES)
 
     @property
     def cells(self) -> np.ndarray:

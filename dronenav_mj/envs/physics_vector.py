@@ -77,7 +77,14 @@ from dronenav_mj.envs.physics import (
     SETTLE_SPEED,
     _check_scalar,
 )
-from dronenav_mj.envs.vector_info import check_actions, masked, parse_autoreset_mode
+from dronenav_mj.envs.vector_info import (
+    check_actions,
+    generator_from_state,
+    masked,
+    parse_autoreset_mode,
+    restore,
+    snapshot,
+)
 from dronenav_mj.maps import Cell, GridMap
 from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.batch_scene import MAX_WORLDS, BatchScene, build_batch_scene
@@ -256,6 +263,39 @@ class QuadNavVectorEnv(VectorEnv):
         self._was_reset = False
 
     # ------------------------------------------------------------ public state
+
+    _STATE_ARRAYS = (
+        "_qpos", "_qvel", "_warm", "_integral", "_wind", "_gust", "_mass", "_inertia",
+        "_physics_steps", "_steps", "_needs_reset",
+    )  # fmt: skip
+
+    def state_dict(self) -> dict[str, Any]:
+        """The copies' state between two steps, with every RNG (resume checkpoints).
+
+        Between steps the MuJoCo slots hold nothing of their own: each step loads them from
+        these arrays.
+        """
+        state = snapshot(self, self._STATE_ARRAYS, ("_was_reset",))
+        state["cells"] = [list(c) for c in self._cells]
+        state["goals"] = [list(c) for c in self._goals]
+        state["fresh"] = [None if f is None else list(f) for f in self._fresh]
+        state["copy_rngs"] = [None if r is None else r.bit_generator.state for r in self._rngs]
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue from state_dict() of an env built with the same arguments."""
+        restore(self, state, self._STATE_ARRAYS, ("_was_reset",))
+        try:
+            lists = [state[k] for k in ("cells", "goals", "fresh", "copy_rngs")]
+        except KeyError as exc:
+            raise ValueError(f"not a QuadNavVectorEnv state ({exc!r})") from None
+        if any(len(v) != self.num_envs for v in lists):
+            raise ValueError(f"state is for another number of copies than {self.num_envs}")
+        cells, goals, fresh, rngs = lists
+        self._cells = [(int(x), int(y)) for x, y in cells]
+        self._goals = [(int(x), int(y)) for x, y in goals]
+        self._fresh = [None if f is None else (int(f[0]), int(f[1])) for f in fresh]
+        self._rngs = [None if s is None else generator_from_state(s) for s in rngs]
 
     @property
     def cells(self) -> np.ndarray:

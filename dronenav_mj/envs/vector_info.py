@@ -1,4 +1,5 @@
-"""What both vector envs share: the autoreset-mode argument, the action batch check, masked info."""
+"""What both vector envs share: the autoreset-mode argument, the action batch check, masked info,
+and the snapshot of their between-step state that vector training checkpoints."""
 
 from __future__ import annotations
 
@@ -53,3 +54,38 @@ def masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndar
         value[off] = None if value.dtype == object else 0
         info[key], info["_" + key] = value, mask.copy()
     return info
+
+
+def snapshot(env: Any, arrays: tuple[str, ...], values: tuple[str, ...]) -> dict[str, Any]:
+    """A vector env's named array attributes as lists, plain values as they are, and its RNG
+    state: plain Python data that torch.load(weights_only=True) reads back."""
+    return {
+        "arrays": {name: getattr(env, name).tolist() for name in arrays},
+        "values": {name: getattr(env, name) for name in values},
+        "rng": env.np_random.bit_generator.state,
+    }
+
+
+def restore(
+    env: Any, state: dict[str, Any], arrays: tuple[str, ...], values: tuple[str, ...]
+) -> None:
+    """Inverse of snapshot; ValueError when the state belongs to a differently shaped env."""
+    try:
+        for name in arrays:
+            current = getattr(env, name)
+            value = np.array(state["arrays"][name], dtype=current.dtype)
+            if value.shape != current.shape:
+                raise ValueError(f"{name} has shape {value.shape}, the env {current.shape}")
+            setattr(env, name, value)
+        for name in values:
+            setattr(env, name, state["values"][name])
+        env.np_random.bit_generator.state = state["rng"]
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"not a {type(env).__name__} state ({exc!r})") from None
+
+
+def generator_from_state(state: dict[str, Any]) -> np.random.Generator:
+    """A numpy Generator continuing from a saved `bit_generator.state`."""
+    generator = np.random.Generator(getattr(np.random, state["bit_generator"])())
+    generator.bit_generator.state = state
+    return generator
