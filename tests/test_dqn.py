@@ -229,10 +229,9 @@ def test_save_load_round_trip_keeps_greedy_actions(algo: str, tmp_path) -> None:
     table = env.task.table(env.grid.goal)
     for x, y in cells:
         obs = table[y, x]
-        if algo == "qlearning":  # random tie-breaking: compare the Q-values instead
+        assert loaded.act(obs, explore=False) == agent.act(obs, explore=False)
+        if algo == "qlearning":
             np.testing.assert_array_equal(loaded.q_values(obs), agent.q_values(obs))
-        else:
-            assert loaded.act(obs, explore=False) == agent.act(obs, explore=False)
 
 
 def test_bad_checkpoints_are_checkpoint_errors(tmp_path) -> None:

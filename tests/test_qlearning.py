@@ -43,15 +43,20 @@ def test_terminated_does_not_bootstrap_and_truncated_does() -> None:
     assert agent.q_values(s)[:3].tolist() == [0.0, 0.0, 0.0]
 
 
-def test_ties_are_broken_at_random_with_the_agent_seed() -> None:
-    agent, env = _agent()
+def test_training_ties_are_random_and_evaluation_draws_nothing() -> None:
+    agent, env = _agent(epsilon_start=0.0, epsilon_end=0.0)
     obs, _ = env.reset(seed=0)
-    greedy = [agent.act(obs, explore=False) for _ in range(200)]
-    assert set(greedy) == {0, 1, 2, 3}
-    again, _ = _agent()
-    assert [again.act(obs, explore=False) for _ in range(200)] == greedy
+    training = [agent.act(obs, explore=True) for _ in range(200)]
+    assert set(training) == {0, 1, 2, 3}  # unseen state: every action ties
+    again, _ = _agent(epsilon_start=0.0, epsilon_end=0.0)
+    assert [again.act(obs, explore=True) for _ in range(200)] == training
+
+    rng_before = agent.rng.bit_generator.state
+    assert {agent.act(obs, explore=False) for _ in range(50)} == {0}  # first maximum
     agent.table[obs_key(obs, np.asarray(agent.spec.obs_scale))] = np.array([0.0, 1.0, 1.0, -1.0])
-    assert {agent.act(obs, explore=False) for _ in range(100)} == {1, 2}
+    assert {agent.act(obs, explore=False) for _ in range(50)} == {1}
+    assert agent.rng.bit_generator.state == rng_before  # evaluation never perturbs training
+    assert {agent.act(obs, explore=True) for _ in range(100)} == {1, 2}
 
 
 def test_epsilon_decays_linearly_per_episode() -> None:

@@ -90,10 +90,13 @@ class QLearningAgent:
         return self.table.get(obs_key(obs, self._scale), self._unseen)
 
     def act(self, obs: np.ndarray, explore: bool = True) -> int:
-        """ε-greedy action (greedy when explore=False), ties broken at random."""
-        if explore and self.rng.random() < self.epsilon:
-            return int(self.rng.integers(self.spec.n_actions))
+        """ε-greedy action with ties broken at random; explore=False is the deterministic
+        greedy policy (first maximum) and draws nothing, so evaluating never changes training."""
         q = self.q_values(obs)
+        if not explore:
+            return int(np.argmax(q))
+        if self.rng.random() < self.epsilon:
+            return int(self.rng.integers(self.spec.n_actions))
         best = np.flatnonzero(q == q.max())
         return int(best[0] if len(best) == 1 else self.rng.choice(best))
 
