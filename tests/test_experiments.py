@@ -118,6 +118,11 @@ def test_rerun_skips_completed_trials(tiny_runs):
     out = root / "w1"
     marker = next((out / "runs").iterdir()) / "result.json"
     before = marker.stat().st_mtime_ns
+    first = json.loads((out / "timing.json").read_text())
     again = reproduce(TEST_PROFILE, out, workers=1, progress=False, video=False)
     assert marker.stat().st_mtime_ns == before
     assert again["trials"] == json.loads((out / "results.json").read_text())["trials"]
+    timing = json.loads((out / "timing.json").read_text())
+    assert timing["complete"] and timing["invocations"][:-1] == first["invocations"]
+    assert timing["wall_s"] == pytest.approx(sum(i["wall_s"] for i in timing["invocations"]))
+    assert first["invocations"][0]["trials_run"] == len(again["trials"])

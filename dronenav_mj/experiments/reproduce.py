@@ -233,9 +233,19 @@ def reproduce(
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: exists and is not a directory")
     trials = build_trials(profile)
+    timing_path = out / "timing.json"
+    history = _invocations(timing_path)
     t0 = time.perf_counter()
-    results = run_trials(trials, out / "runs", backend, workers, address, progress)
-    wall = time.perf_counter() - t0
+    this = {"wall_s": 0.0, "workers": workers, "backend": backend, "trials_run": 0}
+
+    def record(result: dict[str, Any]) -> None:
+        # kept current as trials finish, so a killed invocation still counts
+        this["wall_s"] = time.perf_counter() - t0
+        this["trials_run"] += 1
+        write_json(timing_path, {"complete": False, **_timing_totals(history + [this])})
+
+    results = run_trials(trials, out / "runs", backend, workers, address, progress, record)
+    this["wall_s"] = time.perf_counter() - t0
     tables = aggregate(results, profile)
     payload = {
         "profile": asdict(profile),
@@ -244,19 +254,29 @@ def reproduce(
         **tables,
     }
     write_json(out / "results.json", payload)
-    previous = out / "timing.json"
-    history = json.loads(previous.read_text()).get("invocations", []) if previous.is_file() else []
-    history.append({"wall_s": wall, "workers": workers, "backend": backend})
     timing = {
-        "wall_s": sum(h["wall_s"] for h in history),
+        "complete": True,
+        **_timing_totals(history + [this]),
         "workers": workers,
         "backend": backend,
-        "invocations": history,
         "trials": {r["name"]: _timing(r) for r in results},
     }
-    write_json(out / "timing.json", timing)
+    write_json(timing_path, timing)
     write_report(out, payload, timing, video=video)
     return payload
+
+
+def _invocations(path: Path) -> list[dict[str, Any]]:
+    """Earlier invocations recorded in timing.json (none when it is missing or unreadable)."""
+    try:
+        history = json.loads(path.read_text()).get("invocations", [])
+    except (OSError, ValueError, AttributeError):
+        return []
+    return [h for h in history if isinstance(h, dict) and isinstance(h.get("wall_s"), (int, float))]
+
+
+def _timing_totals(invocations: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"wall_s": sum(h["wall_s"] for h in invocations), "invocations": invocations}
 
 
 TIMING_KEYS = ("wall_s", "steps_per_s", "trial_wall_s", "wall_to_solve", "evaluations", "traceback")

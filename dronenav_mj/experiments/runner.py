@@ -226,8 +226,11 @@ def run_trials(
     workers: int = 1,
     address: str | None = None,
     progress: bool = True,
+    on_result: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run every trial (skipping completed ones); results in the order of `trials`."""
+    """Run every trial (skipping completed ones); results in the order of `trials`.
+
+    `on_result` sees each result as it arrives (in completion order)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r} (choose from local, ray)")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -239,11 +242,13 @@ def run_trials(
     out_dir.mkdir(parents=True, exist_ok=True)
     dicts = [t.to_dict() for t in trials]
     if backend == "ray":
-        return _run_ray(dicts, str(out_dir), address, progress)
-    return _run_local(dicts, str(out_dir), workers, progress)
+        return _run_ray(dicts, str(out_dir), address, progress, on_result)
+    return _run_local(dicts, str(out_dir), workers, progress, on_result)
 
 
-def _run_local(dicts: list[dict], out_dir: str, workers: int, progress: bool) -> list[dict]:
+def _run_local(
+    dicts: list[dict], out_dir: str, workers: int, progress: bool, on_result: Callable | None
+) -> list[dict]:
     from tqdm import tqdm
 
     results: list[dict | None] = [None] * len(dicts)
@@ -252,6 +257,8 @@ def _run_local(dicts: list[dict], out_dir: str, workers: int, progress: bool) ->
         for i, d in enumerate(dicts):
             results[i] = run_trial(d, out_dir)
             bar.update(1)
+            if on_result is not None:
+                on_result(results[i])
     else:
         import multiprocessing as mp
 
@@ -263,11 +270,15 @@ def _run_local(dicts: list[dict], out_dir: str, workers: int, progress: bool) ->
                     i = pending.pop(fut)
                     results[i] = fut.result()
                     bar.update(1)
+                    if on_result is not None:
+                        on_result(results[i])
     bar.close()
     return [r for r in results if r is not None]
 
 
-def _run_ray(dicts: list[dict], out_dir: str, address: str | None, progress: bool) -> list[dict]:
+def _run_ray(
+    dicts: list[dict], out_dir: str, address: str | None, progress: bool, on_result: Callable | None
+) -> list[dict]:
     try:
         import ray
     except ImportError:
@@ -295,6 +306,8 @@ def _run_ray(dicts: list[dict], out_dir: str, address: str | None, progress: boo
             for ref in done:
                 results[index[ref]] = ray.get(ref)
                 bar.update(1)
+                if on_result is not None:
+                    on_result(results[index[ref]])
         bar.close()
         return [r for r in results if r is not None]
     finally:
