@@ -151,6 +151,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=["local", "ray"], default="local")
     p.add_argument("--address", default=None, help="Ray cluster address (ray backend)")
     p.add_argument("--no-video", action="store_true")
+    p.add_argument(
+        "--interim",
+        action="store_true",
+        help="run nothing: report the finished trials as report-interim.md",
+    )
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--no-progress", action="store_true")
 
@@ -432,8 +437,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         address=args.address,
         progress=not args.no_progress,
         video=not args.no_video,
+        interim=args.interim,
     )
-    print((args.out / "report.md").read_text())
+    print((args.out / ("report-interim.md" if args.interim else "report.md")).read_text())
     if payload["errors"]:
         print(f"{len(payload['errors'])} trial(s) failed; see the report", file=sys.stderr)
         return 1

@@ -126,3 +126,21 @@ def test_rerun_skips_completed_trials(tiny_runs):
     assert timing["complete"] and timing["invocations"][:-1] == first["invocations"]
     assert timing["wall_s"] == pytest.approx(sum(i["wall_s"] for i in timing["invocations"]))
     assert first["invocations"][0]["trials_run"] == len(again["trials"])
+
+
+def test_interim_report_covers_the_finished_trials(tiny_runs, tmp_path):
+    import shutil
+
+    root, payload, _ = tiny_runs
+    with pytest.raises(ValueError, match="no finished trials"):
+        reproduce(TEST_PROFILE, tmp_path / "empty", interim=True)
+    first = payload["trials"][0]["name"]
+    shutil.copytree(root / "w1" / "runs" / first, tmp_path / "part" / "runs" / first)
+    interim = reproduce(TEST_PROFILE, tmp_path / "part", interim=True)
+    assert interim["complete"] is False
+    assert interim["trials_finished"] == 1 and interim["trials_total"] == len(payload["trials"])
+    assert [t["name"] for t in interim["trials"]] == [first]
+    report = (tmp_path / "part" / "report-interim.md").read_text()
+    assert "Interim report: 1 of" in report and "Wall time not recorded" in report
+    assert not (tmp_path / "part" / "report.md").exists()
+    assert not (tmp_path / "part" / "results.json").exists()

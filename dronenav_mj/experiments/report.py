@@ -170,6 +170,15 @@ MAIN_COLUMNS = [
 ]
 
 
+def _wall(timing: dict[str, Any]) -> str:
+    if not timing.get("invocations"):
+        return "Wall time not recorded"
+    return (
+        f"Wall time {timing['wall_s']:.0f} s with {timing['workers']} worker(s) "
+        f"({timing['backend']}){_invocations(timing)}"
+    )
+
+
 def _invocations(timing: dict[str, Any]) -> str:
     runs = timing.get("invocations", [])
     if len(runs) < 2:
@@ -179,9 +188,14 @@ def _invocations(timing: dict[str, Any]) -> str:
 
 
 def write_report(
-    out: Path, payload: dict[str, Any], timing: dict[str, Any], video: bool = True
+    out: Path,
+    payload: dict[str, Any],
+    timing: dict[str, Any],
+    video: bool = True,
+    name: str = "report.md",
+    note: str | None = None,
 ) -> None:
-    """report.md (tables, claims, figures, video) readable on its own."""
+    """report.md (tables, claims, figures, video) readable on its own; `note` opens it."""
     from dronenav_mj.agents.base import atomic_write_bytes
 
     profile = payload["profile"]
@@ -189,10 +203,10 @@ def write_report(
     lines = [
         f"# dronenav-mj reproduction ({profile['name']})",
         "",
+        *([note, ""] if note else []),
         f"{profile['seeds']} seeds, {profile['episodes']} training episodes per run on "
         f"`{profile['map']}`, greedy evaluation every {profile['eval_every']} episodes. "
-        f"Wall time {timing['wall_s']:.0f} s with {timing['workers']} worker(s) ({timing['backend']})"
-        f"{_invocations(timing)}.",
+        f"{_wall(timing)}.",
         "Values are mean ± std over seeds; IQM columns give the interquartile mean and its 95% "
         "stratified-bootstrap CI. A run whose greedy policy never stays solved counts as "
         f"budget + 1 episodes to solve; a failed greedy path counts as {FAILED_PATH_RATIO:g}× the optimum.",
@@ -272,7 +286,7 @@ def write_report(
     lines += _figures_and_video(out, payload, video)
     lines += ["", "## Versions", ""]
     lines += [f"- {k}: {v}" for k, v in payload["versions"].items()]
-    atomic_write_bytes(out / "report.md", ("\n".join(lines) + "\n").encode())
+    atomic_write_bytes(out / name, ("\n".join(lines) + "\n").encode())
 
 
 def _figures_and_video(out: Path, payload: dict[str, Any], video: bool) -> list[str]:

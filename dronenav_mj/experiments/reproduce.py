@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import platform
 import time
 from dataclasses import asdict, dataclass
@@ -218,8 +219,13 @@ def reproduce(
     address: str | None = None,
     progress: bool = True,
     video: bool = True,
+    interim: bool = False,
 ) -> dict[str, Any]:
-    """Run (or resume) a reproduction into `out`; write results.json, timing.json and report.md."""
+    """Run (or resume) a reproduction into `out`; write results.json, timing.json and report.md.
+
+    `interim=True` runs nothing: it reports the trials finished so far as report-interim.md
+    and results-interim.json (for a long run that is still going or was interrupted).
+    """
     from dronenav_mj.experiments.report import aggregate, write_report
     from dronenav_mj.train import write_json
 
@@ -235,6 +241,8 @@ def reproduce(
     trials = build_trials(profile)
     timing_path = out / "timing.json"
     history = _invocations(timing_path)
+    if interim:
+        return _interim_report(profile, trials, out, history)
     t0 = time.perf_counter()
     this = {"wall_s": 0.0, "workers": workers, "backend": backend, "trials_run": 0}
 
@@ -257,12 +265,43 @@ def reproduce(
     timing = {
         "complete": True,
         **_timing_totals(history + [this]),
-        "workers": workers,
-        "backend": backend,
         "trials": {r["name"]: _timing(r) for r in results},
     }
     write_json(timing_path, timing)
     write_report(out, payload, timing, video=video)
+    return payload
+
+
+def _interim_report(
+    profile: Profile, trials: list[Trial], out: Path, history: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """report-interim.md and results-interim.json over the trials that have finished."""
+    from dronenav_mj.experiments.report import aggregate, write_report
+    from dronenav_mj.train import write_json
+
+    done = []
+    for trial in trials:
+        path = out / "runs" / trial.name / "result.json"
+        if path.is_file():
+            done.append(json.loads(path.read_text()))
+    if not done:
+        raise ValueError(f"{out}: no finished trials of the {profile.name} profile to report yet")
+    payload = {
+        "profile": asdict(profile),
+        "versions": versions(),
+        "complete": False,
+        "trials_finished": len(done),
+        "trials_total": len(trials),
+        "trials": [_without_timing(r) for r in done],
+        **aggregate(done, profile),
+    }
+    write_json(out / "results-interim.json", payload)
+    timing = _timing_totals(history) if history else {"wall_s": math.nan, "invocations": []}
+    note = (
+        f"**Interim report: {len(done)} of {len(trials)} trials have finished.** Every table "
+        "covers the finished runs only; rows and claims change as the rest complete."
+    )
+    write_report(out, payload, timing, video=False, name="report-interim.md", note=note)
     return payload
 
 
@@ -276,7 +315,13 @@ def _invocations(path: Path) -> list[dict[str, Any]]:
 
 
 def _timing_totals(invocations: list[dict[str, Any]]) -> dict[str, Any]:
-    return {"wall_s": sum(h["wall_s"] for h in invocations), "invocations": invocations}
+    last = invocations[-1] if invocations else {}
+    return {
+        "wall_s": sum(h["wall_s"] for h in invocations),
+        "workers": last.get("workers"),
+        "backend": last.get("backend"),
+        "invocations": invocations,
+    }
 
 
 TIMING_KEYS = ("wall_s", "steps_per_s", "trial_wall_s", "wall_to_solve", "evaluations", "traceback")
