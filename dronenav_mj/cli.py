@@ -152,6 +152,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None, help="Ray cluster address (ray backend)")
     p.add_argument("--no-video", action="store_true")
     p.add_argument(
+        "--with-algo",
+        action="append",
+        default=[],
+        metavar="ALGO",
+        help="also run ALGO head to head with Q-learning and DQN (repeatable; plugins too)",
+    )
+    p.add_argument(
         "--interim",
         action="store_true",
         help="run nothing: report the finished trials as report-interim.md",
@@ -438,6 +445,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         progress=not args.no_progress,
         video=not args.no_video,
         interim=args.interim,
+        with_algos=tuple(args.with_algo),
     )
     print((args.out / ("report-interim.md" if args.interim else "report.md")).read_text())
     if payload["errors"]:

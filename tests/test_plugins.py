@@ -158,3 +158,28 @@ def test_broken_plugin_is_one_line_and_only_when_needed(tmp_path: Path) -> None:
     builtin = _cli(site, "train", "--algo", "qlearning", "--map", "physics5", "--episodes", "5",
                    "--out", "y")  # fmt: skip
     assert builtin.returncode == 0, builtin.stderr
+
+
+def test_reproduce_runs_a_plugin_head_to_head(tmp_path: Path, expected_sarsa) -> None:
+    from test_experiments import TEST_PROFILE
+
+    from dronenav_mj.experiments.reproduce import build_trials, reproduce
+
+    base = {t.name for t in build_trials(TEST_PROFILE)}
+    payload = reproduce(
+        TEST_PROFILE, tmp_path, progress=False, video=False, with_algos=("expected-sarsa",)
+    )
+    names = {t["name"] for t in payload["trials"]}
+    added = names - base
+    assert base <= names and added
+    assert {n.rsplit("-s", 1)[0] for n in added} == {
+        "main-expected-sarsa-paper",
+        "main-expected-sarsa-relative",
+        "fair-expected-sarsa-paper",
+        "fair-expected-sarsa-relative",
+    }
+    assert {"expected-sarsa|paper", "expected-sarsa|relative"} <= set(payload["tables"]["main"])
+    assert "| expected-sarsa | relative |" in (tmp_path / "report.md").read_text()
+    for bad, message in ((("dqn",), "already part"), (("nope",), "unknown algo")):
+        with pytest.raises(ValueError, match=message):
+            build_trials(TEST_PROFILE, bad)

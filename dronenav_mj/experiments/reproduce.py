@@ -108,9 +108,22 @@ def _pairs(pairs: list) -> list[list[list[int]]]:
     return [[list(s), list(g)] for s, g in pairs]
 
 
-def build_trials(profile: Profile) -> list[Trial]:
-    """Every trial of a reproduction, named for its directory."""
-    from dronenav_mj.agents.registry import REGISTRY
+def build_trials(profile: Profile, with_algos: tuple[str, ...] = ()) -> list[Trial]:
+    """Every trial of a reproduction, named for its directory.
+
+    `with_algos` adds more algorithms (a plugin's, say) to the head-to-head: the same main and
+    fair trials as Q-learning and DQN, same map, rewards, budget, seeds and evaluations.
+    """
+    from dronenav_mj.agents.registry import REGISTRY, known_algos
+
+    for algo in with_algos:
+        if algo in GRID_ALGOS or algo == "sb3-dqn":
+            raise ValueError(f"--with-algo {algo}: already part of the reproduction")
+        if algo not in known_algos():
+            raise ValueError(f"--with-algo {algo}: unknown algo (known: {', '.join(REGISTRY)})")
+    if len(set(with_algos)) != len(with_algos):
+        raise ValueError("--with-algo: an algorithm is named twice")
+    head_to_head = (*GRID_ALGOS, *with_algos)
     from dronenav_mj.evaluate import heldout_pairs
     from dronenav_mj.maps import load_map
 
@@ -133,14 +146,14 @@ def build_trials(profile: Profile) -> list[Trial]:
         trials.append(Trial(name, run, evals, profile.eval_every, curve, tags))
 
     for obs in ("paper", "relative"):
-        for algo in GRID_ALGOS:
+        for algo in head_to_head:
             for s in seeds:
                 run = dict(algo=algo, map=map_name, episodes=profile.episodes, seed=s, obs_mode=obs)
                 tags = dict(group="main", algo=algo, obs=obs, seed=s)
                 add(f"main-{algo}-{obs}-s{s}", run, common_evals, tags)
         if obs not in profile.fair_obs:
             continue
-        for algo in GRID_ALGOS:
+        for algo in head_to_head:
             for s in seeds:
                 run = dict(
                     algo=algo,
@@ -220,6 +233,7 @@ def reproduce(
     progress: bool = True,
     video: bool = True,
     interim: bool = False,
+    with_algos: tuple[str, ...] = (),
 ) -> dict[str, Any]:
     """Run (or resume) a reproduction into `out`; write results.json, timing.json and report.md.
 
@@ -238,7 +252,7 @@ def reproduce(
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: exists and is not a directory")
-    trials = build_trials(profile)
+    trials = build_trials(profile, tuple(with_algos))
     timing_path = out / "timing.json"
     history = _invocations(timing_path)
     if interim:
@@ -257,6 +271,7 @@ def reproduce(
     tables = aggregate(results, profile)
     payload = {
         "profile": asdict(profile),
+        "with_algos": list(with_algos),
         "versions": versions(),
         "trials": [_without_timing(r) for r in results],
         **tables,
