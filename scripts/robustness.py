@@ -1,12 +1,15 @@
 #!/usr/bin/env python
-"""What a grid-perfect policy is worth on the rigid-body drone: the A* oracle flown in MuJoCo
-under growing disturbances.
+"""What a grid-perfect policy is worth on the rigid-body drone: the A* oracle (and trained
+runs) flown in MuJoCo under growing disturbances.
 
-The policy replans A* from the drone's current cell after every action, so it is optimal in
-the grid world; every failure here is the physics world's (the PD controller, wind, noise,
-contacts). Each condition runs `--episodes` seeded episodes on `--map`; the table gives the
-success, collision and timeout rates, the minimum clearance to a pillar surface (drone
-centre) and the mean flight time of successful episodes. Writes JSON with `--json FILE`.
+The oracle replans A* from the drone's current cell after every action, so it is optimal in
+the grid world; every failure of it is the physics world's (the PD controller, wind, noise,
+contacts). `--run DIR` adds the greedy policy of a trained run (repeatable): grid-perfect on
+the cells it trained on, but a disturbance can put the drone in cells it never visited.
+Each condition runs `--episodes` seeded episodes on `--map` (a run's own map by default);
+the table gives the success, collision and timeout rates, the minimum clearance to a pillar
+surface (drone centre) and the mean flight time of successful episodes. `--only TEXT` keeps
+the conditions whose name contains TEXT. Writes JSON with `--json FILE`.
 """
 
 from __future__ import annotations
@@ -21,8 +24,10 @@ from typing import Any
 import numpy as np
 
 from dronenav_mj.agents.base import atomic_write_bytes
+from dronenav_mj.agents.registry import load_agent
 from dronenav_mj.envs.physics import QuadNavEnv
-from dronenav_mj.evaluate import astar_policy, evaluate
+from dronenav_mj.evaluate import agent_policy, astar_policy, evaluate
+from dronenav_mj.train import env_from_config, load_run_config
 
 CONDITIONS: list[tuple[str, dict[str, float]]] = [
     ("nominal", {}),
@@ -34,12 +39,21 @@ CONDITIONS: list[tuple[str, dict[str, float]]] = [
 ]
 
 
-def run_condition(map_name: str, settings: dict[str, float], episodes: int, seed: int) -> dict:
-    """Greedy A* episodes in the physics world under one set of disturbances."""
-    env = QuadNavEnv(map_name, **settings)
+def run_condition(
+    run: Path | None, map_name: str, settings: dict[str, float], episodes: int, seed: int
+) -> dict:
+    """Greedy episodes of the A* oracle (run None) or a trained run, in the physics world."""
+    if run is None:
+        env = QuadNavEnv(map_name, **settings)
+        policy = astar_policy(env)
+    else:
+        cfg = load_run_config(run)
+        cfg.env = {**cfg.env, **settings}
+        env = env_from_config(cfg, world="physics", start_goal="fixed")
+        policy = agent_policy(load_agent(run / "agent.pt"))
     try:
         t0 = time.perf_counter()
-        result = evaluate(env, astar_policy(env), episodes, seed)
+        result = evaluate(env, policy, episodes, seed)
         wall = time.perf_counter() - t0
     finally:
         env.close()
@@ -60,25 +74,38 @@ def main() -> None:
     parser.add_argument("--map", default="paper10")
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--run", type=Path, action="append", default=[], metavar="DIR")
+    parser.add_argument("--only", action="append", default=[], metavar="TEXT")
+    parser.add_argument("--no-astar", action="store_true", help="only the --run policies")
     parser.add_argument("--json", type=Path, default=None)
     args = parser.parse_args()
     if args.episodes < 1:
         parser.error("--episodes must be at least 1")
+    for run in args.run:
+        if not (run / "agent.pt").is_file():
+            parser.error(f"{run}: not a finished training run (no agent.pt)")
+    conditions = [c for c in CONDITIONS if not args.only or any(t in c[0] for t in args.only)]
+    policies: list[Path | None] = ([] if args.no_astar else [None]) + list(args.run)
+    if not conditions or not policies:
+        parser.error("nothing to run: no condition matches --only, or --no-astar without --run")
 
     rows: list[dict[str, Any]] = []
-    header = "| condition | success | collision | timeout | min clearance (m) | flight time (s) |"
-    print(header)
-    print("|---|---|---|---|---|---|")
-    for name, settings in CONDITIONS:
-        row = {"condition": name, "settings": settings}
-        row.update(run_condition(args.map, settings, args.episodes, args.seed))
-        rows.append(row)
-        print(
-            f"| {name} | {row['success_rate']:.2f} | {row['collision_rate']:.2f} | "
-            f"{row['timeout_rate']:.2f} | {row['min_clearance']:.2f} | "
-            f"{row['flight_time_success']:.1f} |",
-            flush=True,
-        )
+    print(
+        "| policy | condition | success | collision | timeout | min clearance (m) | flight time (s) |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for run in policies:
+        label = "A* oracle" if run is None else run.name
+        for name, settings in conditions:
+            row = {"policy": label, "condition": name, "settings": settings}
+            row.update(run_condition(run, args.map, settings, args.episodes, args.seed))
+            rows.append(row)
+            print(
+                f"| {label} | {name} | {row['success_rate']:.2f} | {row['collision_rate']:.2f} | "
+                f"{row['timeout_rate']:.2f} | {row['min_clearance']:.2f} | "
+                f"{row['flight_time_success']:.1f} |",
+                flush=True,
+            )
     if args.json is not None:
         payload = {"map": args.map, "episodes": args.episodes, "seed": args.seed, "rows": rows}
         text = json.dumps(payload, indent=2, default=lambda v: None)
