@@ -1,0 +1,37 @@
+"""The benchmark and robustness scripts still run (tiny budgets) and write parseable JSON."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+CASES = {
+    "bench_grid.py": ["--steps", "200"],
+    "bench_physics.py": ["--seconds", "0.4", "--slices", "2"],
+    "bench_scale.py": ["--seconds", "0.05", "--sections", "vector_grid", "batched_physics"],
+    "soak.py": ["--actions", "20"],
+    "robustness.py": ["--only", "nominal", "--episodes", "1"],
+}
+
+
+@pytest.mark.parametrize("script", sorted(CASES))
+def test_script_runs_and_writes_json(tmp_path: Path, script: str) -> None:
+    out = tmp_path / "figures.json"
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPTS / script), *CASES[script], "--json", str(out)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip()
+    figures = json.loads(out.read_text())
+    assert isinstance(figures, dict) and figures
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["figures.json"]
