@@ -74,3 +74,50 @@ def test_sweep_file_errors(tmp_path: Path):
         load_sweep(path)
     path.write_text(SWEEP)
     assert load_sweep(path)["episodes"] == 60
+
+
+def _live_members(pgid: int) -> list[int]:
+    """Processes of a process group that have not exited (zombies count as gone)."""
+    live = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            live.append(int(stat.parent.name))
+    return live
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
+def test_workers_exit_when_the_sweep_is_killed(tmp_path: Path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = tmp_path / "long.toml"
+    path.write_text('algos = ["dqn"]\nmaps = ["paper10"]\nseeds = [0, 1]\nepisodes = 5000\n')
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "dronenav_mj", "sweep", str(path), "--workers", "2",
+         "--out", str(out), "--no-progress"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )  # fmt: skip
+    try:
+        deadline = time.time() + 120
+        while len(list((out / "trials").glob(".*.partial"))) < 2 and time.time() < deadline:
+            time.sleep(0.2)
+        assert len(_live_members(proc.pid)) >= 3  # the sweep and its two workers
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait()
+        deadline = time.time() + 20
+        while _live_members(proc.pid) and time.time() < deadline:
+            time.sleep(0.2)
+        assert _live_members(proc.pid) == []
+    finally:
+        for pid in _live_members(proc.pid):
+            os.kill(pid, signal.SIGKILL)

@@ -262,7 +262,12 @@ def _run_local(
     else:
         import multiprocessing as mp
 
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+        with ProcessPoolExecutor(
+            max_workers=workers,
+            mp_context=mp.get_context("spawn"),
+            initializer=_exit_with_parent,
+            initargs=(os.getpid(),),
+        ) as pool:
             pending = {pool.submit(run_trial, d, out_dir): i for i, d in enumerate(dicts)}
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -274,6 +279,22 @@ def _run_local(
                         on_result(results[i])
     bar.close()
     return [r for r in results if r is not None]
+
+
+def _exit_with_parent(parent: int, poll_s: float = 0.5) -> None:
+    """Worker initializer: leave as soon as the process that started the pool is gone.
+
+    A killed `reproduce` or `sweep` must not leave workers training on, or a rerun would
+    resume the very trials they are still writing.
+    """
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(poll_s)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
 
 
 def _run_ray(
