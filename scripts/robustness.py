@@ -6,7 +6,7 @@ The oracle replans A* from the drone's current cell after every action, so it is
 the grid world; every failure of it is the physics world's (the PD controller, wind, noise,
 contacts). `--run DIR` adds the greedy policy of a trained run (repeatable): grid-perfect on
 the cells it trained on, but a disturbance can put the drone in cells it never visited.
-Each condition runs `--episodes` seeded episodes on `--map` (a run's own map by default);
+Each condition runs `--episodes` seeded episodes, the oracle on `--map`, a run on its own map;
 the table gives the success, collision and timeout rates, the minimum clearance to a pillar
 surface (drone centre) and the mean flight time of successful episodes. `--only TEXT` keeps
 the conditions whose name contains TEXT. Writes JSON with `--json FILE`.
