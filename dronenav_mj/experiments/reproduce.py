@@ -312,9 +312,16 @@ def _interim_report(
     }
     write_json(out / "results-interim.json", payload)
     timing = _timing_totals(history) if history else {"wall_s": math.nan, "invocations": []}
+    finished = {r["name"] for r in done}
+    groups: dict[str, list[int]] = {}
+    for trial in trials:
+        counts = groups.setdefault(trial.tags["group"], [0, 0])
+        counts[0] += trial.name in finished
+        counts[1] += 1
+    progress = ", ".join(f"{g} {a}/{b}" for g, (a, b) in groups.items())
     note = (
-        f"**Interim report: {len(done)} of {len(trials)} trials have finished.** Every table "
-        "covers the finished runs only; rows and claims change as the rest complete."
+        f"**Interim report: {len(done)} of {len(trials)} trials have finished** ({progress}). "
+        "Every table covers the finished runs only; rows and claims change as the rest complete."
     )
     write_report(out, payload, timing, video=False, name="report-interim.md", note=note)
     return payload
