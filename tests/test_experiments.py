@@ -144,3 +144,31 @@ def test_interim_report_covers_the_finished_trials(tiny_runs, tmp_path):
     assert "Interim report: 1 of" in report and "Wall time not recorded" in report
     assert not (tmp_path / "part" / "report.md").exists()
     assert not (tmp_path / "part" / "results.json").exists()
+
+
+def test_timing_is_recorded_before_any_trial_finishes(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "slow"
+    script = (
+        "from dataclasses import replace\n"
+        "import dronenav_mj.experiments.reproduce as r\n"
+        "r.TIMING_HEARTBEAT_S = 0.2\n"
+        "p = replace(r.PROFILES['tiny'], name='slow', episodes=10**6, sb3=False)\n"
+        f"r.reproduce(p, {str(out)!r}, progress=False, video=False)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
+    try:
+        deadline = time.time() + 120
+        while not (out / "timing.json").is_file() and time.time() < deadline:
+            time.sleep(0.1)
+        time.sleep(0.5)
+        timing = json.loads((out / "timing.json").read_text())
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    (this,) = timing["invocations"]
+    assert timing["complete"] is False and this["trials_run"] == 0 and this["wall_s"] > 0.2

@@ -5,12 +5,16 @@ from __future__ import annotations
 import json
 import math
 import platform
+import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 from dronenav_mj.experiments.runner import EvalSpec, Trial, run_trials
+
+TIMING_HEARTBEAT_S = 60.0
+"""Seconds between rewrites of timing.json while trials run."""
 
 PHYSICS_MAP = "physics5"
 """Small map for training in the physics world (flying costs ~1 s of simulated time a move)."""
@@ -259,14 +263,29 @@ def reproduce(
         return _interim_report(profile, trials, out, history)
     t0 = time.perf_counter()
     this = {"wall_s": 0.0, "workers": workers, "backend": backend, "trials_run": 0}
+    lock, stop = threading.Lock(), threading.Event()
 
-    def record(result: dict[str, Any]) -> None:
-        # kept current as trials finish, so a killed invocation still counts
-        this["wall_s"] = time.perf_counter() - t0
-        this["trials_run"] += 1
-        write_json(timing_path, {"complete": False, **_timing_totals(history + [this])})
+    def save_timing(finished: int = 0) -> None:
+        # kept current while trials run, so a killed invocation still counts
+        with lock:
+            this["wall_s"] = time.perf_counter() - t0
+            this["trials_run"] += finished
+            if out.is_dir():
+                write_json(timing_path, {"complete": False, **_timing_totals(history + [this])})
 
-    results = run_trials(trials, out / "runs", backend, workers, address, progress, record)
+    def heartbeat() -> None:
+        while not stop.wait(TIMING_HEARTBEAT_S):
+            save_timing()
+
+    beat = threading.Thread(target=heartbeat, name="timing", daemon=True)
+    beat.start()
+    try:
+        results = run_trials(
+            trials, out / "runs", backend, workers, address, progress, lambda r: save_timing(1)
+        )
+    finally:
+        stop.set()
+        beat.join()
     this["wall_s"] = time.perf_counter() - t0
     tables = aggregate(results, profile)
     payload = {
