@@ -1,4 +1,4 @@
-"""A tiny episode loop and greedy rollout for the agent tests (until train.fit takes over)."""
+"""The agent tests' training loop (train.fit) and a greedy rollout that records its actions."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import torch
 
 from dronenav_mj.agents.base import Agent
 from dronenav_mj.maps import parse_text
+from dronenav_mj.train import fit
 
 # Tiny nets run fastest on one thread; two intra-op threads on a busy 2-core box are 10× slower.
 torch.set_num_threads(1)
@@ -25,26 +26,11 @@ S....
 """5×5 with four pillars, start (0, 0), goal (3, 4); A* optimum 7 moves."""
 
 
-def run_episodes(agent: Agent, env: Any, episodes: int, seed: int = 0) -> list[dict[str, float]]:
-    """Train for `episodes` episodes; one row of agent stats plus return/length/success each."""
-    rows = []
-    obs, _ = env.reset(seed=seed)
-    for _ in range(episodes):
-        total, steps = 0.0, 0
-        while True:
-            action = agent.act(obs)
-            next_obs, reward, terminated, truncated, info = env.step(action)
-            agent.observe(obs, action, reward, next_obs, terminated, truncated)
-            total += reward
-            steps += 1
-            obs = next_obs
-            if terminated or truncated:
-                break
-        row = dict(agent.end_episode())
-        row.update(ret=total, length=float(steps), success=float(info["is_success"]))
-        rows.append(row)
-        obs, _ = env.reset()
-    return rows
+def run_episodes(agent: Agent, env: Any, episodes: int, seed: int = 0) -> list[dict[str, Any]]:
+    """train.fit's metrics rows without wall_s, so two runs compare equal when they should."""
+    return [
+        {k: v for k, v in row.items() if k != "wall_s"} for row in fit(agent, env, episodes, seed)
+    ]
 
 
 def greedy_rollout(agent: Agent, env: Any) -> tuple[bool, int, list[int]]:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
-from anidvn_helpers import SMALL_MAP, greedy_rollout, run_episodes
+from agent_helpers import greedy_rollout, run_episodes
 
 from dronenav_mj.agents.anidvn import (
     ANIDVNAgent,
@@ -21,6 +21,16 @@ from dronenav_mj.agents.anidvn import (
 from dronenav_mj.agents.base import CheckpointError, EnvSpec, load_checkpoint, save_checkpoint
 from dronenav_mj.envs.grid import GridNavEnv
 from dronenav_mj.maps import optimal_length, parse_text
+
+SMALL_MAP = """\
+.....G
+.##...
+...#..
+.#....
+...##.
+S.....
+"""
+"""6×6 with six obstacles; start (0,0), goal (5,5), A* 10 moves."""
 
 VARIANTS = {
     "anidvn": {},
@@ -211,7 +221,7 @@ def test_variant_solves_small_map(variant: str) -> None:
     rows = run_episodes(agent, env, 150, seed=1)
     assert set(rows[-1]) >= STAT_KEYS
     assert all(math.isfinite(r["loss"]) for r in rows)
-    success, actions = greedy_rollout(agent, small_env())
+    success, _, actions = greedy_rollout(agent, small_env())
     assert success, f"{variant}: greedy policy did not reach the goal ({actions[:20]})"
     assert len(actions) == optimal_length(env.grid)
 
