@@ -128,11 +128,10 @@ def load_agent(path: str | Path, spec: EnvSpec | None = None) -> Agent:
     """The agent saved at `path`; with `spec`, checked against that env (CheckpointError)."""
     payload = load_checkpoint(path)
     algo = payload["algo"]
-    if algo not in REGISTRY:
-        load_plugins()
-    if algo not in REGISTRY:
-        raise CheckpointError(f"{path}: unknown algo {algo!r} (known: {', '.join(REGISTRY)})")
-    config_cls, agent_cls, _ = REGISTRY[algo]
+    try:
+        config_cls, agent_cls, _ = _entry(algo)
+    except ValueError as exc:
+        raise CheckpointError(f"{path}: {exc}") from None
     try:
         config = config_from_dict(config_cls, dict(payload["config"]), where="config")
         saved_spec = EnvSpec.from_dict(payload["spec"])

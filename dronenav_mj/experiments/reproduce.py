@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import platform
 import threading
 import time
@@ -244,7 +243,7 @@ def reproduce(
     `interim=True` runs nothing: it reports the trials finished so far as report-interim.md
     and results-interim.json (for a long run that is still going or was interrupted).
     """
-    from dronenav_mj.experiments.report import aggregate, write_report
+    from dronenav_mj.experiments.report import write_report
     from dronenav_mj.train import write_json
 
     if isinstance(profile_name, Profile):
@@ -258,9 +257,9 @@ def reproduce(
         raise ValueError(f"{out}: exists and is not a directory")
     trials = build_trials(profile, tuple(with_algos))
     timing_path = out / "timing.json"
-    history = _invocations(timing_path)
+    history = _past_invocations(timing_path)
     if interim:
-        return _interim_report(profile, trials, out, history)
+        return _interim_report(profile, tuple(with_algos), trials, out, history)
     t0 = time.perf_counter()
     this = {"wall_s": 0.0, "workers": workers, "backend": backend, "trials_run": 0}
     lock, stop = threading.Lock(), threading.Event()
@@ -287,14 +286,7 @@ def reproduce(
         stop.set()
         beat.join()
     this["wall_s"] = time.perf_counter() - t0
-    tables = aggregate(results, profile)
-    payload = {
-        "profile": asdict(profile),
-        "with_algos": list(with_algos),
-        "versions": versions(),
-        "trials": [_without_timing(r) for r in results],
-        **tables,
-    }
+    payload = _payload(profile, with_algos, results)
     write_json(out / "results.json", payload)
     timing = {
         "complete": True,
@@ -306,11 +298,30 @@ def reproduce(
     return payload
 
 
+def _payload(
+    profile: Profile, with_algos: tuple[str, ...], results: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """results.json: the profile, versions, every trial without wall-clock figures, the tables."""
+    from dronenav_mj.experiments.report import aggregate
+
+    return {
+        "profile": asdict(profile),
+        "with_algos": list(with_algos),
+        "versions": versions(),
+        "trials": [_without_timing(r) for r in results],
+        **aggregate(results, profile),
+    }
+
+
 def _interim_report(
-    profile: Profile, trials: list[Trial], out: Path, history: list[dict[str, Any]]
+    profile: Profile,
+    with_algos: tuple[str, ...],
+    trials: list[Trial],
+    out: Path,
+    history: list[dict[str, Any]],
 ) -> dict[str, Any]:
     """report-interim.md and results-interim.json over the trials that have finished."""
-    from dronenav_mj.experiments.report import aggregate, write_report
+    from dronenav_mj.experiments.report import write_report
     from dronenav_mj.train import write_json
 
     done = []
@@ -321,16 +332,13 @@ def _interim_report(
     if not done:
         raise ValueError(f"{out}: no finished trials of the {profile.name} profile to report yet")
     payload = {
-        "profile": asdict(profile),
-        "versions": versions(),
         "complete": False,
         "trials_finished": len(done),
         "trials_total": len(trials),
-        "trials": [_without_timing(r) for r in done],
-        **aggregate(done, profile),
+        **_payload(profile, with_algos, done),
     }
     write_json(out / "results-interim.json", payload)
-    timing = _timing_totals(history) if history else {"wall_s": math.nan, "invocations": []}
+    timing = _timing_totals(history)
     finished = {r["name"] for r in done}
     groups: dict[str, list[int]] = {}
     for trial in trials:
@@ -346,7 +354,7 @@ def _interim_report(
     return payload
 
 
-def _invocations(path: Path) -> list[dict[str, Any]]:
+def _past_invocations(path: Path) -> list[dict[str, Any]]:
     """Earlier invocations recorded in timing.json (none when it is missing or unreadable)."""
     try:
         history = json.loads(path.read_text()).get("invocations", [])
