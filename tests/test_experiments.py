@@ -6,6 +6,7 @@ from dataclasses import replace
 import pytest
 
 from dronenav_mj.experiments.claims import DOES_NOT_HOLD, HOLDS, INCONCLUSIVE, verdict
+from dronenav_mj.experiments.report import grid_physics_disagreements
 from dronenav_mj.experiments.reproduce import PROFILES, build_trials, reproduce
 from dronenav_mj.experiments.runner import learning_curve
 
@@ -37,6 +38,28 @@ def test_verdict_does_not_hold_when_worse_or_equal():
 def test_verdict_inconclusive_when_overlapping():
     assert verdict([1, 5, 9], [2, 4, 8], True)["verdict"] == INCONCLUSIVE
     assert verdict([], [1.0], True)["verdict"] == INCONCLUSIVE
+
+
+def _world_result(name: str, group: str, grid: float, physics: float, wind: float) -> dict:
+    evals = {
+        w: {"success_rate": s, "mean_length": 22.0 if s else 400.0}
+        for w, s in (("train_pair", grid), ("physics", physics), ("physics_wind", wind))
+    }
+    return {"name": name, "tags": {"group": group}, "evals": evals}
+
+
+def test_grid_physics_disagreements_lists_only_runs_that_differ():
+    results = [
+        _world_result("same", "main", 1.0, 1.0, 1.0),
+        _world_result("physics-loses", "main", 1.0, 0.0, 1.0),
+        _world_result("wind-rescues", "main", 0.0, 0.0, 1.0),
+        _world_result("not-main", "fair", 1.0, 0.0, 0.0),
+        {"name": "no-physics", "tags": {"group": "main"}, "evals": {"train_pair": {}}},
+        {"name": "failed", "tags": {"group": "main"}, "error": "boom"},
+    ]
+    rows = grid_physics_disagreements(results)
+    assert [r["name"] for r in rows] == ["physics-loses", "wind-rescues"]
+    assert rows[0]["physics"] == {"success_rate": 0.0, "mean_length": 400.0}
 
 
 def test_learning_curve_solved_means_every_later_evaluation_succeeds():

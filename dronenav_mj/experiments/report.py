@@ -118,6 +118,7 @@ def aggregate(results: list[dict], profile: Any) -> dict[str, Any]:
         claims[obs] = per_obs
     errors = [{"name": r["name"], "error": r["error"]} for r in results if "error" in r]
     return {
+        "grid_physics_disagreements": grid_physics_disagreements(results),
         "tables": {
             "main": main,
             "fair": fair,
@@ -128,6 +129,27 @@ def aggregate(results: list[dict], profile: Any) -> dict[str, Any]:
         "claims": claims,
         "errors": errors,
     }
+
+
+def grid_physics_disagreements(results: list[dict]) -> list[dict[str, Any]]:
+    """Main runs whose greedy policy fares differently in the grid, in physics and in physics with wind."""
+    rows = []
+    for r in _ok(results):
+        if r.get("tags", {}).get("group") != "main" or "physics" not in (r.get("evals") or {}):
+            continue
+        worlds = ("train_pair", "physics", "physics_wind")
+        success = [_eval(r, w, "success_rate") for w in worlds]
+        if len({s for s in success if not math.isnan(s)}) > 1:
+            rows.append(
+                {
+                    "name": r["name"],
+                    **{
+                        w: {k: _eval(r, w, k) for k in ("success_rate", "mean_length")}
+                        for w in worlds
+                    },
+                }
+            )
+    return rows
 
 
 def _fmt(stat: dict[str, float], digits: int = 2) -> str:
@@ -270,6 +292,7 @@ def write_report(
         ),
         "",
         "(The algorithm column reads `qlearning | <world it was trained in>`.)",
+        *_disagreement_lines(payload.get("grid_physics_disagreements", [])),
     ]
     if tables["random_maps"]:
         lines += ["", "## Random maps", "", *_table(tables["random_maps"], MAIN_COLUMNS[:5])]
@@ -287,6 +310,35 @@ def write_report(
     lines += ["", "## Versions", ""]
     lines += [f"- {k}: {v}" for k, v in payload["versions"].items()]
     atomic_write_bytes(out / name, ("\n".join(lines) + "\n").encode())
+
+
+def _disagreement_lines(rows: list[dict[str, Any]]) -> list[str]:
+    if not rows:
+        return [
+            "",
+            "Every head-to-head run fares the same in the grid, in physics and in physics with wind.",
+        ]
+    lines = [
+        "",
+        "Head-to-head runs whose greedy policy fares differently in the grid, in physics and in "
+        "physics with wind (success rate, and mean grid moves per episode). The physics world "
+        "observes the drone's measured position, a few centimetres from the cell centre, and wind "
+        "moves it further: a policy that is not constant over a cell (a function approximator of "
+        "continuous inputs) can choose another action there than in the grid, and a policy stuck "
+        "in a loop can be knocked out of it. Success under wind is then partly noise-induced "
+        "escape, not robustness.",
+        "",
+        "| run | grid success | grid moves | physics success | physics moves "
+        "| physics + wind success | physics + wind moves |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for row in rows:
+        cells = [
+            f"{row[w]['success_rate']:.2f} | {row[w]['mean_length']:.0f}"
+            for w in ("train_pair", "physics", "physics_wind")
+        ]
+        lines.append(f"| `{row['name']}` | " + " | ".join(cells) + " |")
+    return lines
 
 
 def _figures_and_video(out: Path, payload: dict[str, Any], video: bool) -> list[str]:
