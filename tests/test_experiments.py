@@ -195,3 +195,33 @@ def test_timing_is_recorded_before_any_trial_finishes(tmp_path):
         proc.wait()
     (this,) = timing["invocations"]
     assert timing["complete"] is False and this["trials_run"] == 0 and this["wall_s"] > 0.2
+
+
+def test_interrupted_invocation_records_its_wall_time(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "interrupted"
+    script = (
+        "from dataclasses import replace\n"
+        "import dronenav_mj.experiments.reproduce as r\n"
+        "r.TIMING_HEARTBEAT_S = 3600.0\n"
+        "p = replace(r.PROFILES['tiny'], name='slow', episodes=10**6, sb3=False)\n"
+        f"r.reproduce(p, {str(out)!r}, progress=False, video=False)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
+    try:
+        deadline = time.time() + 120
+        while not (out / "runs").is_dir() and time.time() < deadline:
+            time.sleep(0.1)
+        time.sleep(1.5)
+        assert not (out / "timing.json").exists()  # no heartbeat has written it yet
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+    finally:
+        proc.kill()
+        proc.wait()
+    (this,) = json.loads((out / "timing.json").read_text())["invocations"]
+    assert this["wall_s"] >= 1.5 and this["trials_run"] == 0

@@ -282,9 +282,10 @@ def reproduce(
         results = run_trials(
             trials, out / "runs", backend, workers, address, progress, lambda r: save_timing(1)
         )
-    finally:
+    finally:  # an interrupted invocation (Ctrl-C, a failed trial) still records its wall time
         stop.set()
         beat.join()
+        save_timing()
     this["wall_s"] = time.perf_counter() - t0
     payload = _payload(profile, with_algos, results)
     write_json(out / "results.json", payload)
