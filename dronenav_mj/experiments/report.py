@@ -343,7 +343,14 @@ def _disagreement_lines(rows: list[dict[str, Any]]) -> list[str]:
 
 def _figures_and_video(out: Path, payload: dict[str, Any], video: bool) -> list[str]:
     runs = out / "runs"
-    lines = ["", "## Figures", ""]
+    lines = [
+        "",
+        "## Figures",
+        "",
+        "Drawn from the head-to-head runs with the `relative` observation "
+        "(every seed of Q-learning and DQN).",
+        "",
+    ]
     picks = []
     for algo in ("qlearning", "dqn"):
         for t in payload["trials"]:
