@@ -50,10 +50,10 @@ def random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
     return pos, np.concatenate([pos, quat], axis=1), qvel, pos + step
 
 
+@pytest.mark.parametrize("n", [3, 64])  # the scalar row path and the array path
 @pytest.mark.parametrize("gains", [None, ControlGains(max_acc_xy=0.0, ki_z=40.0)])
-def test_batch_controller_equals_the_scalar_law(gains: ControlGains | None) -> None:
+def test_batch_controller_equals_the_scalar_law(gains: ControlGains | None, n: int) -> None:
     scene = build_scene(load_map("physics5"))
-    n = 64
     batch = BatchQuadController(scene.model, scene.drone_body, gains, 0.01)
     scalars = [QuadController(scene.model, scene.drone_body, gains, 0.01) for _ in range(n)]
     integral = np.zeros(n)
@@ -69,18 +69,19 @@ def test_batch_controller_equals_the_scalar_law(gains: ControlGains | None) -> N
                 )
             ]
         )
-        np.testing.assert_allclose(forces, want, rtol=0.0, atol=1e-9)
+        assert np.array_equal(forces, want)  # bit for bit
     assert np.any(integral != 0.0)
 
 
 def test_batch_controller_handles_any_row_count_and_order() -> None:
     scene = build_scene(load_map("physics5"))
     batch = BatchQuadController(scene.model, scene.drone_body)
-    pos, qpos, qvel, target = random_states(np.random.default_rng(1), 9)
-    full = batch.command(pos, qpos, qvel, target, np.zeros(9))
-    order = np.array([4, 0, 8])
-    part = batch.command(pos[order], qpos[order], qvel[order], target[order], np.zeros(3))
-    assert np.array_equal(part, full[:, order])
+    pos, qpos, qvel, target = random_states(np.random.default_rng(1), 40)
+    full = batch.command(pos, qpos, qvel, target, np.zeros(40))
+    for order in (np.array([4, 0, 8]), np.arange(39, 0, -2)):  # row path, then array path
+        k = order.size
+        part = batch.command(pos[order], qpos[order], qvel[order], target[order], np.zeros(k))
+        assert part.shape == (4, k) and np.array_equal(part, full[:, order])
     scalar = QuadController(scene.model, scene.drone_body)
     assert batch.hover_forces().tolist() == list(scalar.hover_forces())
 

@@ -2,8 +2,10 @@
 
 `BatchQuadController.command` is `QuadController.command` applied row by row: the same gains folded
 in the same way and the same floating-point operations in the same order, so each row equals the
-scalar law to the last bit (tested to 1e-9). One call costs a fixed number of array operations,
-whatever the number of drones. The altitude integral is an array the caller owns, one entry per
+scalar law to the last bit (tested bit for bit). One call costs a fixed number of array operations,
+whatever the number of drones; below `SCALAR_ROWS` drones that fixed cost is more than the scalar
+law row by row, so `command` runs the scalar law (`QuadController.law`) on each row instead: the
+same numbers either way. The altitude integral is an array the caller owns, one entry per
 row, so rows can be reordered or reset freely; the scalar controller keeps it in its closure.
 """
 
@@ -23,6 +25,9 @@ _QB = np.array([5, 4, 4, 6, 6, 5, 5, 6, 6, 6, 4, 5])
 _F3 = np.array([0, 0, 0, 1, 1, 1, 2, 2, 2])
 _R3 = np.array([0, 6, 5, 3, 1, 7, 8, 4, 2])
 
+SCALAR_ROWS = 16
+"""Below this many rows `command` runs the scalar law per row (measured crossover: ~20 rows)."""
+
 
 class BatchQuadController:
     """The 100 Hz law of `QuadController` for any number of identical drones at once."""
@@ -41,6 +46,7 @@ class BatchQuadController:
         self.inertia = scalar.inertia
         self.gravity = scalar.gravity
         self.mixer = scalar.mixer
+        self._law = scalar.law
         g = self.gains
         # the same constants, folded the same way, as QuadController._build
         c_t, c_x, c_y, c_z = x_mixer_scales(self.mixer)
@@ -103,8 +109,10 @@ class BatchQuadController:
         array (motors FL, FR, BR, BL by row); its transpose is the (n, 4) ctrl. Rows with NaN
         give NaN forces (numpy may warn about them).
         """
-        # quantity-major (k, n) blocks; every entry sees the scalar law's operations in its order
         n = integral.shape[0]
+        if n < SCALAR_ROWS:
+            return self._rows_one_by_one(pos, qpos, qvel, target, integral)
+        # quantity-major (k, n) blocks; every entry sees the scalar law's operations in its order
         c = self._tiles(n)
         q, v = qpos.T, qvel.T.copy()  # contiguous rows: same-shape operations are the fastest
         # position loop: PD, plus an altitude integral (for an unknown mass) near the target
@@ -189,3 +197,22 @@ class BatchQuadController:
         np.add(m, w, out=forces[3])
         np.maximum(forces, c["low"], out=forces)
         return np.minimum(forces, c["high"], out=forces)
+
+    def _rows_one_by_one(
+        self,
+        pos: np.ndarray,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        target: np.ndarray,
+        integral: np.ndarray,
+    ) -> np.ndarray:
+        """`command` for a few rows: the scalar law on each, in plain floats."""
+        law, iz = self._law, integral.tolist()
+        rows = []
+        for i, ((px, py, pz), q, v, (tx, ty, tz)) in enumerate(
+            zip(pos.tolist(), qpos.tolist(), qvel.tolist(), target.tolist())
+        ):
+            f0, f1, f2, f3, iz[i] = law(px, py, pz, q, v, tx, ty, tz, iz[i])
+            rows.append((f0, f1, f2, f3))
+        integral[:] = iz
+        return np.array(rows, dtype=float).reshape(-1, 4).T

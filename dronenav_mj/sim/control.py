@@ -21,6 +21,12 @@ ControlLaw = Callable[
 ]
 """(px, py, pz, qpos, qvel, tx, ty, tz) -> four motor forces; qpos/qvel of the free joint."""
 
+RowLaw = Callable[
+    [float, float, float, Sequence[float], Sequence[float], float, float, float, float],
+    tuple[float, float, float, float, float],
+]
+"""The same law without state: (..., tz, integral) -> four motor forces and the new integral."""
+
 
 @dataclass(frozen=True)
 class ControlGains:
@@ -95,6 +101,7 @@ class QuadController:
         self.mixer = np.linalg.inv(allocation_matrix(model, body))
         self.ctrl_low = tuple(float(v) for v in model.actuator_ctrlrange[:, 0])
         self.ctrl_high = tuple(float(v) for v in model.actuator_ctrlrange[:, 1])
+        self.law: RowLaw = self._build_law()
         self.command: ControlLaw = self._build()
 
     def reset(self) -> None:
@@ -107,6 +114,26 @@ class QuadController:
         return tuple(float(v) for v in f)  # type: ignore[return-value]
 
     def _build(self) -> ControlLaw:
+        law = self.law
+        iz = 0.0
+
+        def command(
+            px: float,
+            py: float,
+            pz: float,
+            qpos: Sequence[float],
+            qvel: Sequence[float],
+            tx: float,
+            ty: float,
+            tz: float,
+        ) -> tuple[float, float, float, float]:
+            nonlocal iz
+            f0, f1, f2, f3, iz = law(px, py, pz, qpos, qvel, tx, ty, tz, iz)
+            return f0, f1, f2, f3
+
+        return command
+
+    def _build_law(self) -> RowLaw:
         g = self.gains
         # the mixer's column scales are folded into the force and torque gains (see x_mixer_scales)
         c_t, c_x, c_y, c_z = x_mixer_scales(self.mixer)
@@ -126,9 +153,8 @@ class QuadController:
         lo0, lo1, lo2, lo3 = self.ctrl_low
         hi0, hi1, hi2, hi3 = self.ctrl_high
         sqrt = math.sqrt
-        iz = 0.0
 
-        def command(
+        def law(
             px: float,
             py: float,
             pz: float,
@@ -137,8 +163,8 @@ class QuadController:
             tx: float,
             ty: float,
             tz: float,
-        ) -> tuple[float, float, float, float]:
-            nonlocal iz
+            iz: float,
+        ) -> tuple[float, float, float, float, float]:
             _, _, _, qw, qx, qy, qz = qpos
             vx, vy, vz, wx, wy, wz = qvel
             # position loop: PD, plus an altitude integral (for an unknown mass) near the target
@@ -191,9 +217,10 @@ class QuadController:
                 lo1 if f1 < lo1 else hi1 if f1 > hi1 else f1,
                 lo2 if f2 < lo2 else hi2 if f2 > hi2 else f2,
                 lo3 if f3 < lo3 else hi3 if f3 > hi3 else f3,
+                iz,
             )
 
-        return command
+        return law
 
 
 X_SIGNS = np.array([[1, 1, -1, 1], [1, -1, -1, -1], [1, -1, 1, 1], [1, 1, 1, -1]], dtype=float)
