@@ -160,6 +160,11 @@ def _fmt(stat: dict[str, float], digits: int = 2) -> str:
     return f"{stat['mean']:.{digits}f} ± {stat['std']:.{digits}f}"
 
 
+def _num(value: float) -> str:
+    """Three significant digits below 1,000, whole numbers above (1,905, not 1.91e+03)."""
+    return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.3g}"
+
+
 def _fmt_iqm(stat: dict[str, float], digits: int = 2) -> str:
     if not stat or stat.get("n", 0) == 0:
         return "–"
@@ -254,7 +259,7 @@ def write_report(
                 continue
             lo, hi = c["p_better_ci"]
             lines.append(
-                f"| {c['claim']} | {obs} | {c['x_mean']:.3g} | {c['y_mean']:.3g} | "
+                f"| {c['claim']} | {obs} | {_num(c['x_mean'])} | {_num(c['y_mean'])} | "
                 f"{c['p_better']:.2f} [{lo:.2f}, {hi:.2f}] | **{c['verdict']}** |"
             )
     lines += [
