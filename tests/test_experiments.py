@@ -1,6 +1,10 @@
 """The experiment: claims verdicts on synthetic results, a tiny reproduce end to end, worker independence."""
 
 import json
+import signal
+import subprocess
+import sys
+import time
 from dataclasses import replace
 
 import pytest
@@ -169,25 +173,29 @@ def test_interim_report_covers_the_finished_trials(tiny_runs, tmp_path):
     assert not (tmp_path / "part" / "results.json").exists()
 
 
-def test_timing_is_recorded_before_any_trial_finishes(tmp_path):
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    out = tmp_path / "slow"
+def _slow_reproduce(out, heartbeat_s: float) -> subprocess.Popen:
+    """A reproduce in a child process whose first trial trains (almost) forever."""
     script = (
         "from dataclasses import replace\n"
         "import dronenav_mj.experiments.reproduce as r\n"
-        "r.TIMING_HEARTBEAT_S = 0.2\n"
+        f"r.TIMING_HEARTBEAT_S = {heartbeat_s!r}\n"
         "p = replace(r.PROFILES['tiny'], name='slow', episodes=10**6, sb3=False)\n"
         f"r.reproduce(p, {str(out)!r}, progress=False, video=False)\n"
     )
-    proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
+    return subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
+
+
+def _wait_for(path, timeout_s: float = 120.0) -> None:
+    deadline = time.time() + timeout_s
+    while not path.exists() and time.time() < deadline:
+        time.sleep(0.1)
+
+
+def test_timing_is_recorded_before_any_trial_finishes(tmp_path):
+    out = tmp_path / "slow"
+    proc = _slow_reproduce(out, 0.2)
     try:
-        deadline = time.time() + 120
-        while not (out / "timing.json").is_file() and time.time() < deadline:
-            time.sleep(0.1)
+        _wait_for(out / "timing.json")
         time.sleep(0.5)
         timing = json.loads((out / "timing.json").read_text())
     finally:
@@ -198,24 +206,10 @@ def test_timing_is_recorded_before_any_trial_finishes(tmp_path):
 
 
 def test_interrupted_invocation_records_its_wall_time(tmp_path):
-    import signal
-    import subprocess
-    import sys
-    import time
-
     out = tmp_path / "interrupted"
-    script = (
-        "from dataclasses import replace\n"
-        "import dronenav_mj.experiments.reproduce as r\n"
-        "r.TIMING_HEARTBEAT_S = 3600.0\n"
-        "p = replace(r.PROFILES['tiny'], name='slow', episodes=10**6, sb3=False)\n"
-        f"r.reproduce(p, {str(out)!r}, progress=False, video=False)\n"
-    )
-    proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
+    proc = _slow_reproduce(out, 3600.0)
     try:
-        deadline = time.time() + 120
-        while not (out / "runs").is_dir() and time.time() < deadline:
-            time.sleep(0.1)
+        _wait_for(out / "runs")
         time.sleep(1.5)
         assert not (out / "timing.json").exists()  # no heartbeat has written it yet
         proc.send_signal(signal.SIGINT)

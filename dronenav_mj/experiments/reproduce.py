@@ -286,7 +286,6 @@ def reproduce(
         stop.set()
         beat.join()
         save_timing()
-    this["wall_s"] = time.perf_counter() - t0
     payload = _payload(profile, with_algos, results)
     write_json(out / "results.json", payload)
     timing = {

@@ -110,8 +110,15 @@ class BatchQuadController:
         give NaN forces (numpy may warn about them).
         """
         n = integral.shape[0]
-        if n < SCALAR_ROWS:
-            return self._rows_one_by_one(pos, qpos, qvel, target, integral)
+        if n < SCALAR_ROWS:  # the scalar law on each row, in plain floats
+            law, iz, rows = self._law, integral.tolist(), []
+            for i, ((px, py, pz), q, v, (tx, ty, tz)) in enumerate(
+                zip(pos.tolist(), qpos.tolist(), qvel.tolist(), target.tolist())
+            ):
+                f0, f1, f2, f3, iz[i] = law(px, py, pz, q, v, tx, ty, tz, iz[i])
+                rows.append((f0, f1, f2, f3))
+            integral[:] = iz
+            return np.array(rows, dtype=float).reshape(-1, 4).T
         # quantity-major (k, n) blocks; every entry sees the scalar law's operations in its order
         c = self._tiles(n)
         q, v = qpos.T, qvel.T.copy()  # contiguous rows: same-shape operations are the fastest
@@ -197,22 +204,3 @@ class BatchQuadController:
         np.add(m, w, out=forces[3])
         np.maximum(forces, c["low"], out=forces)
         return np.minimum(forces, c["high"], out=forces)
-
-    def _rows_one_by_one(
-        self,
-        pos: np.ndarray,
-        qpos: np.ndarray,
-        qvel: np.ndarray,
-        target: np.ndarray,
-        integral: np.ndarray,
-    ) -> np.ndarray:
-        """`command` for a few rows: the scalar law on each, in plain floats."""
-        law, iz = self._law, integral.tolist()
-        rows = []
-        for i, ((px, py, pz), q, v, (tx, ty, tz)) in enumerate(
-            zip(pos.tolist(), qpos.tolist(), qvel.tolist(), target.tolist())
-        ):
-            f0, f1, f2, f3, iz[i] = law(px, py, pz, q, v, tx, ty, tz, iz[i])
-            rows.append((f0, f1, f2, f3))
-        integral[:] = iz
-        return np.array(rows, dtype=float).reshape(-1, 4).T
