@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from dronenav_mj.maps import load_map
-from dronenav_mj.sim.control import ControlGains, QuadController, allocation_matrix
+from dronenav_mj.sim.control import (
+    ControlGains,
+    QuadController,
+    allocation_matrix,
+    reference_command,
+)
 from dronenav_mj.sim.scene import (
     DRONE_BODY,
     MODELS_DIR,
@@ -117,52 +122,41 @@ def test_scene_config_rejects_bad_geometry(kwargs: dict, name: str) -> None:
         SceneConfig(**kwargs)
 
 
-def reference_command(ctrl: QuadController, p, q, v, target) -> np.ndarray:
-    """The textbook cascade in numpy (Lee et al. SO(3) error), for the first tick of a law."""
-    g = ctrl.gains
-    e = np.subtract(target, p)
-    acc = np.array([g.kp_xy * e[0], g.kp_xy * e[1], g.kp_z * e[2]]) - np.array(
-        [g.kd_xy, g.kd_xy, g.kd_z]
-    ) * np.asarray(v[:3])
-    if abs(e[2]) < g.integral_zone:
-        acc[2] += np.clip(g.ki_z * e[2] * ctrl.dt, -g.max_integral_acc, g.max_integral_acc)
-    acc[2] = np.clip(acc[2], -g.max_acc_z, g.max_acc_z)
-    h = np.linalg.norm(acc[:2])
-    if h > g.max_acc_xy:
-        acc[:2] *= g.max_acc_xy / h
-    force = ctrl.mass * (acc + [0.0, 0.0, ctrl.gravity])
-    rot = np.zeros(9)
-    mujoco.mju_quat2Mat(rot, np.asarray(q))
-    rot = rot.reshape(3, 3)
-    thrust = force @ rot[:, 2]
-    b3 = force / np.linalg.norm(force)
-    b2 = np.cross(b3, [1.0, 0.0, 0.0])
-    b2 /= np.linalg.norm(b2)
-    rd = np.column_stack([np.cross(b2, b3), b2, b3])
-    skew = rd.T @ rot - rot.T @ rd
-    e_r = 0.5 * np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
-    j = np.asarray(ctrl.inertia)
-    w = np.asarray(v[3:])
-    kr = np.array([g.kr_xy, g.kr_xy, g.kr_z])
-    kw = np.array([g.kw_xy, g.kw_xy, g.kw_z])
-    torque = j * (-kr * e_r - kw * w)
-    forces = ctrl.mixer @ np.concatenate([[thrust], torque])
-    return np.clip(forces, ctrl.ctrl_low, ctrl.ctrl_high)
+def random_flight_state(rng: np.random.Generator) -> tuple[np.ndarray, ...]:
+    """A position, near-level free-joint qpos, qvel and a target up to ~1 m away."""
+    p = rng.uniform(0, 5, 3)
+    q = rng.normal(size=4) * [1.0, 0.2, 0.2, 0.2]
+    q /= np.linalg.norm(q) * np.sign(q[0])
+    v = rng.normal(0, 1, 6)
+    target = p + rng.normal(0, 0.6, 3) * rng.choice([0.1, 1.0])
+    return p, np.concatenate([p, q]), v, target
 
 
-def test_fast_law_matches_numpy_reference(paper_scene) -> None:
-    ctrl = QuadController(paper_scene.model, paper_scene.drone_body)
+@pytest.mark.parametrize("gains", [None, ControlGains(ki_xy=40.0, ki_z=40.0)])
+def test_fast_law_matches_the_reference_law(paper_scene, gains) -> None:
+    ctrl = QuadController(paper_scene.model, paper_scene.drone_body, gains)
     rng = np.random.default_rng(0)
-    for _ in range(200):
-        p = rng.uniform(0, 5, 3)
-        q = rng.normal(size=4) * [1.0, 0.2, 0.2, 0.2]
-        q /= np.linalg.norm(q) * np.sign(q[0])
-        v = rng.normal(0, 1, 6)
-        target = p + rng.normal(0, 0.6, 3)
-        ctrl.reset()
-        got = ctrl.command(*p, [*p, *q], list(v), *target)
-        want = reference_command(ctrl, p, q, v, target)
+    integral = np.zeros(3)
+    for _ in range(300):  # one law: the integrals evolve over the ticks
+        p, q, v, target = random_flight_state(rng)
+        got = ctrl.command(*p, q.tolist(), v.tolist(), *target)
+        want, integral = reference_command(ctrl, p, q, v, target, integral)
         assert np.allclose(got, want, atol=1e-9), (got, want)
+    assert (np.abs(integral) > 0).all() == (gains is not None)
+
+
+def test_integrals_are_clipped_and_frozen_far_from_the_target(paper_scene) -> None:
+    g = ControlGains(ki_xy=1000.0, max_integral_acc_xy=2.0)
+    ctrl = QuadController(paper_scene.model, paper_scene.drone_body, g)
+    hover = [1.0, 1.0, 1.0, 1.0, 0.0, 0.0, 0.0]
+    state = (1.0, 1.0, 1.0, hover, [0.0] * 6)
+    integral = (0.0, 0.0, 0.0)
+    for _ in range(50):  # 0.1 m east of the target: x integrates to its clip
+        *_, ix, iy, iz = ctrl.law(*state, 1.1, 1.0, 1.0, *integral)
+        integral = (ix, iy, iz)
+    assert integral == (2.0, 0.0, 0.0)
+    *_, ix, iy, iz = ctrl.law(*state, 3.0, 1.0, 1.0, *integral)  # 2 m off: frozen
+    assert (ix, iy, iz) == integral
 
 
 def test_mixer_inverts_the_allocation(paper_scene) -> None:

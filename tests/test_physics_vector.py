@@ -14,7 +14,7 @@ from dronenav_mj.envs import QuadNavEnv, QuadNavVectorEnv
 from dronenav_mj.maps import load_map
 from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.batch_scene import build_batch_scene
-from dronenav_mj.sim.control import ControlGains, QuadController
+from dronenav_mj.sim.control import ControlGains, QuadController, reference_command
 from dronenav_mj.sim.scene import build_scene
 
 INFO_KEYS = (
@@ -51,15 +51,18 @@ def random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
 
 
 @pytest.mark.parametrize("n", [3, 64])  # the scalar row path and the array path
-@pytest.mark.parametrize("gains", [None, ControlGains(max_acc_xy=0.0, ki_z=40.0)])
+@pytest.mark.parametrize(
+    "gains", [None, ControlGains(max_acc_xy=0.0, ki_z=40.0), ControlGains(ki_xy=40.0)]
+)
 def test_batch_controller_equals_the_scalar_law(gains: ControlGains | None, n: int) -> None:
     scene = build_scene(load_map("physics5"))
     batch = BatchQuadController(scene.model, scene.drone_body, gains, 0.01)
     scalars = [QuadController(scene.model, scene.drone_body, gains, 0.01) for _ in range(n)]
-    integral = np.zeros(n)
+    integral = np.zeros((n, 3))
     rng = np.random.default_rng(0)
-    for _ in range(25):  # repeated calls: the altitude integrals must evolve alike
+    for _ in range(25):  # repeated calls: the integrals must evolve alike
         pos, qpos, qvel, target = random_states(rng, n)
+        before = integral.copy()
         forces = batch.command(pos, qpos, qvel, target, integral).T
         want = np.array(
             [
@@ -70,6 +73,12 @@ def test_batch_controller_equals_the_scalar_law(gains: ControlGains | None, n: i
             ]
         )
         assert np.array_equal(forces, want)  # bit for bit
+        for i in range(min(n, 4)):  # and the reference law, on the integrals before the call
+            ref, ref_integral = reference_command(
+                scalars[0], pos[i], qpos[i], qvel[i], target[i], before[i]
+            )
+            assert np.allclose(forces[i], ref, atol=1e-9)
+            assert np.allclose(integral[i], ref_integral, atol=1e-12)
     assert np.any(integral != 0.0)
 
 
@@ -77,10 +86,10 @@ def test_batch_controller_handles_any_row_count_and_order() -> None:
     scene = build_scene(load_map("physics5"))
     batch = BatchQuadController(scene.model, scene.drone_body)
     pos, qpos, qvel, target = random_states(np.random.default_rng(1), 40)
-    full = batch.command(pos, qpos, qvel, target, np.zeros(40))
+    full = batch.command(pos, qpos, qvel, target, np.zeros((40, 3)))
     for order in (np.array([4, 0, 8]), np.arange(39, 0, -2)):  # row path, then array path
         k = order.size
-        part = batch.command(pos[order], qpos[order], qvel[order], target[order], np.zeros(k))
+        part = batch.command(pos[order], qpos[order], qvel[order], target[order], np.zeros((k, 3)))
         assert part.shape == (4, k) and np.array_equal(part, full[:, order])
     scalar = QuadController(scene.model, scene.drone_body)
     assert batch.hover_forces().tolist() == list(scalar.hover_forces())

@@ -246,7 +246,7 @@ class QuadNavVectorEnv(VectorEnv):
         self._qpos = np.tile(self._park_qpos, (b, 1))
         self._qvel = np.zeros((b, 6))
         self._warm = np.zeros((b, 6))
-        self._integral = np.zeros(b)
+        self._integral = np.zeros((b, 3))
         self._wind = np.zeros((b, 2))
         self._gust = np.zeros((b, 2))
         self._mass = np.full(b, self._mass0)

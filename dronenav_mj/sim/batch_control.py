@@ -1,12 +1,12 @@
-"""The cascaded PD controller of `sim.control` vectorized over many drones with numpy.
+"""The cascaded PID controller of `sim.control` vectorized over many drones with numpy.
 
 `BatchQuadController.command` is `QuadController.command` applied row by row: the same gains folded
 in the same way and the same floating-point operations in the same order, so each row equals the
 scalar law to the last bit (tested bit for bit). One call costs a fixed number of array operations,
 whatever the number of drones; below `SCALAR_ROWS` drones that fixed cost is more than the scalar
 law row by row, so `command` runs the scalar law (`QuadController.law`) on each row instead: the
-same numbers either way. The altitude integral is an array the caller owns, one entry per
-row, so rows can be reordered or reset freely; the scalar controller keeps it in its closure.
+same numbers either way. The integral terms (x, y, z) are an array the caller owns, one
+row per drone, so rows can be reordered or reset freely; the scalar controller keeps it in its closure.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import math
 import mujoco
 import numpy as np
 
-from dronenav_mj.sim.control import ControlGains, QuadController, x_mixer_scales
+from dronenav_mj.sim.control import ControlGains, QuadController
 
 # quaternion products a·(2b) as rows: yy xx xx zz zz yy xy yz xz wz wx wy (qpos: x y z w qx qy qz)
 _QA = np.array([5, 4, 4, 6, 6, 5, 4, 5, 4, 3, 3, 3])
@@ -47,33 +47,25 @@ class BatchQuadController:
         self.gravity = scalar.gravity
         self.mixer = scalar.mixer
         self._law = scalar.law
-        g = self.gains
-        # the same constants, folded the same way, as QuadController._build
-        c_t, c_x, c_y, c_z = x_mixer_scales(self.mixer)
-        jx, jy, jz = self.inertia
+        k = scalar.folded  # the same constants as the scalar law: sim.control.fold_gains
         # scalars as 0-d arrays: numpy combines those with arrays faster than Python floats
         c = np.asarray
-        kr_x, kr_y, kr_z = (
-            -0.5 * c_x * jx * g.kr_xy,
-            -0.5 * c_y * jy * g.kr_xy,
-            -0.5 * c_z * jz * g.kr_z,
-        )
-        kw_x, kw_y, kw_z = -c_x * jx * g.kw_xy, -c_y * jy * g.kw_xy, -c_z * jz * g.kw_z
-        km = c_t * self.mass
-        self._km = c(km)
-        self._ki_dt, self._zone = c(g.ki_z * self.dt), c(g.integral_zone)
-        self._imax, self._neg_imax = c(g.max_integral_acc), c(-g.max_integral_acc)
-        self._amax_z, self._neg_amax_z = c(g.max_acc_z), c(-g.max_acc_z)
-        fmax_xy = km * g.max_acc_xy
-        self._fmax_xy, self._fmax_xy2 = c(fmax_xy), c(fmax_xy**2)
+        self._km = c(k.km)
+        self._zone = c(k.zone)
+        self._amax_z, self._neg_amax_z = c(k.amax_z), c(-k.amax_z)
+        self._fmax_xy, self._fmax_xy2 = c(k.fmax_xy), c(k.fmax_xy2)
         # the branch-free horizontal clip needs fmax / sqrt(fmax²) to be exactly 1
-        self._unit_scale = fmax_xy > 0 and fmax_xy / math.sqrt(fmax_xy**2) == 1.0
-        self._gravity, self._one = c(self.gravity), c(1.0)
+        self._unit_scale = k.fmax_xy > 0 and k.fmax_xy / math.sqrt(k.fmax_xy2) == 1.0
+        self._gravity, self._one = c(k.gravity), c(1.0)
         self._rows = {
-            "kp": np.array([km * g.kp_xy, km * g.kp_xy, g.kp_z]),
-            "kd": np.array([km * g.kd_xy, km * g.kd_xy, g.kd_z]),
-            "kr": np.array([kr_x, kr_y, kr_z]),
-            "kw": np.array([kw_x, kw_y, kw_z]),
+            "kp": np.array([k.kp_xy, k.kp_xy, k.kp_z]),
+            "kd": np.array([k.kd_xy, k.kd_xy, k.kd_z]),
+            "ki": np.array([k.ki_dt_xy, k.ki_dt_xy, k.ki_dt_z]),
+            "imax": np.array([k.imax_xy, k.imax_xy, k.imax_z]),
+            "neg_imax": np.array([-k.imax_xy, -k.imax_xy, -k.imax_z]),
+            "km": np.array([k.km, k.km]),
+            "kr": np.array(k.kr),
+            "kw": np.array(k.kw),
             "one": np.ones(3),
             "low": np.array(scalar.ctrl_low),
             "high": np.array(scalar.ctrl_high),
@@ -104,35 +96,38 @@ class BatchQuadController:
     ) -> np.ndarray:
         """Motor forces for measured positions (n, 3), free-joint qpos (n, 7) and qvel (n, 6).
 
-        `target` is (n, 3); `integral` (n,) holds each row's altitude integral and is updated in
-        place exactly as one call of the scalar law per row updates its own. Returns a (4, n)
-        array (motors FL, FR, BR, BL by row); its transpose is the (n, 4) ctrl. Rows with NaN
-        give NaN forces (numpy may warn about them).
+        `target` is (n, 3); `integral` (n, 3) holds each row's integral terms (m/s², axes x y z)
+        and is updated in place exactly as one call of the scalar law per row updates its own.
+        Returns a (4, n) array (motors FL, FR, BR, BL by row); its transpose is the (n, 4) ctrl.
+        Rows with NaN give NaN forces (numpy may warn about them).
         """
         n = integral.shape[0]
         if n < SCALAR_ROWS:  # the scalar law on each row, in plain floats
-            law, iz, rows = self._law, integral.tolist(), []
-            for i, ((px, py, pz), q, v, (tx, ty, tz)) in enumerate(
-                zip(pos.tolist(), qpos.tolist(), qvel.tolist(), target.tolist())
+            law, rows, ints = self._law, [], []
+            for (px, py, pz), q, v, (tx, ty, tz), (ix, iy, iz) in zip(
+                pos.tolist(), qpos.tolist(), qvel.tolist(), target.tolist(), integral.tolist()
             ):
-                f0, f1, f2, f3, iz[i] = law(px, py, pz, q, v, tx, ty, tz, iz[i])
+                f0, f1, f2, f3, ix, iy, iz = law(px, py, pz, q, v, tx, ty, tz, ix, iy, iz)
                 rows.append((f0, f1, f2, f3))
-            integral[:] = iz
+                ints.append((ix, iy, iz))
+            if n:
+                integral[:] = ints
             return np.array(rows, dtype=float).reshape(-1, 4).T
         # quantity-major (k, n) blocks; every entry sees the scalar law's operations in its order
         c = self._tiles(n)
         q, v = qpos.T, qvel.T.copy()  # contiguous rows: same-shape operations are the fastest
-        # position loop: PD, plus an altitude integral (for an unknown mass) near the target
+        # position loop: PD plus integrals that run only near the target (anti-windup)
         e = target.T - pos.T
-        ez = e[2]
-        iz = self._ki_dt * ez
-        iz += integral
-        np.minimum(np.maximum(iz, self._neg_imax, out=iz), self._imax, out=iz)
-        np.copyto(integral, iz, where=np.abs(ez) < self._zone)
+        acc_i = integral.T  # a (3, n) view: rows ix, iy, iz
+        i_new = e * c["ki"]
+        i_new += acc_i
+        np.minimum(np.maximum(i_new, c["neg_imax"], out=i_new), c["imax"], out=i_new)
+        np.copyto(acc_i, i_new, where=np.abs(e) < self._zone)
         f = np.multiply(e, c["kp"], out=e)  # rows kp_xy·ex, kp_xy·ey, kp_z·ez
         f -= v[:3] * c["kd"]  # rows fx, fy (force per thrust unit) and the PD part of az
+        f[:2] += c["km"] * acc_i[:2]
         az = f[2]
-        az += integral
+        az += acc_i[2]
         np.minimum(np.maximum(az, self._neg_amax_z, out=az), self._amax_z, out=az)
         az += self._gravity
         az *= self._km  # f is now (fx, fy, fz), horizontal part clipped next

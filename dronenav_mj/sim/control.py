@@ -1,9 +1,20 @@
-"""Cascaded PD controller of the quadrotor (DESIGN.md §3), in plain Python floats for speed.
+"""The quadrotor's cascaded PID controller: its reference law, the gain folding, the fast law.
 
-position → desired acceleration (clipped) → collective thrust and desired attitude (yaw 0)
-→ body torques from the SO(3) attitude error → motor forces through the inverse mixer (clipped).
-The control law is a closure over its gains: at 100 Hz a numpy call per scalar would cost more
-than the five physics steps between two ticks.
+The law (`reference_command` states it in plain numpy, one drone, one tick):
+
+1. position loop, per axis: a = kp·(target − p) − kd·v + i, where the integral i integrates
+   ki·e·dt only while |e| < `integral_zone` and is clipped to ±`max_integral_acc` (anti-windup);
+   a_z is clipped to ±`max_acc_z`, the horizontal part to the norm `max_acc_xy`;
+2. force F = m·(a + g·ẑ); collective thrust F·b3 (b3 the body z axis);
+3. desired attitude Rd = [b2 × b3, b2, b3] with b3 = F/|F| and b2 = b3 × x̂ / |b3 × x̂| (yaw 0);
+4. torques τ = J·(−kr·e_R − kw·ω) with the SO(3) error e_R = ½·vee(Rdᵀ R − Rᵀ Rd);
+5. motor forces = mixer · (thrust, τ), clipped to the actuators' ctrlrange.
+
+Acceleration gains are per unit mass, attitude gains per unit inertia, so one set of gains suits
+airframes of any size. `fold_gains` folds mass, inertia, mixer scales, signs and dt into the
+constants that both fast laws use: `QuadController.law` (plain Python floats: at 100 Hz a numpy
+call per scalar would cost more than the physics steps between two ticks) and the numpy rows of
+`sim.batch_control.BatchQuadController`. Both are tested against `reference_command`.
 """
 
 from __future__ import annotations
@@ -11,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -22,10 +34,22 @@ ControlLaw = Callable[
 """(px, py, pz, qpos, qvel, tx, ty, tz) -> four motor forces; qpos/qvel of the free joint."""
 
 RowLaw = Callable[
-    [float, float, float, Sequence[float], Sequence[float], float, float, float, float],
-    tuple[float, float, float, float, float],
+    [
+        float,
+        float,
+        float,
+        Sequence[float],
+        Sequence[float],
+        float,
+        float,
+        float,
+        float,
+        float,
+        float,
+    ],
+    tuple[float, float, float, float, float, float, float],
 ]
-"""The same law without state: (..., tz, integral) -> four motor forces and the new integral."""
+"""The same law without state: (..., tz, ix, iy, iz) -> four motor forces and the new integral."""
 
 
 @dataclass(frozen=True)
@@ -33,19 +57,35 @@ class ControlGains:
     """Gains and limits of the cascade; acceleration gains per unit mass, torques per inertia."""
 
     kp_xy: float = 36.0
+    """Horizontal position gain (1/s²)."""
     kd_xy: float = 12.0
+    """Horizontal velocity gain (1/s)."""
     kp_z: float = 25.0
+    """Altitude gain (1/s²)."""
     kd_z: float = 10.0
+    """Vertical velocity gain (1/s)."""
+    ki_xy: float = 0.0
+    """Horizontal integral gain (1/s³): cancels a steady force such as wind; 0 = PD."""
     ki_z: float = 5.0
-    """Integral gain on altitude error (1/s³), integrating only within `integral_zone` (m)."""
+    """Altitude integral gain (1/s³): cancels an unknown mass."""
     integral_zone: float = 0.15
+    """An axis integrates only while its position error is below this (m): anti-windup."""
     max_integral_acc: float = 3.0
+    """Clip of the altitude integral (m/s²)."""
+    max_integral_acc_xy: float = 5.0
+    """Clip of each horizontal integral (m/s²)."""
     max_acc_xy: float = 7.0
+    """Clip of the horizontal acceleration's norm (m/s²)."""
     max_acc_z: float = 5.0
+    """Clip of the vertical acceleration (m/s²), below gravity."""
     kr_xy: float = 500.0
+    """Roll/pitch attitude gain (1/s²)."""
     kw_xy: float = 36.0
+    """Roll/pitch rate gain (1/s)."""
     kr_z: float = 80.0
+    """Yaw attitude gain (1/s²)."""
     kw_z: float = 16.0
+    """Yaw rate gain (1/s)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -55,6 +95,64 @@ class ControlGains:
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"gain {f.name} must be finite and >= 0, got {value!r}")
             object.__setattr__(self, f.name, float(value))
+
+
+class FoldedGains(NamedTuple):
+    """The law's constants with mass, inertia, mixer scales, signs and dt folded in."""
+
+    km: float
+    """Mass times the mixer's thrust scale: acceleration -> force per thrust unit."""
+    kp_xy: float
+    kd_xy: float
+    kp_z: float
+    kd_z: float
+    ki_dt_xy: float
+    ki_dt_z: float
+    zone: float
+    imax_xy: float
+    imax_z: float
+    fmax_xy: float
+    fmax_xy2: float
+    amax_z: float
+    gravity: float
+    kr: tuple[float, float, float]
+    """−½·c·J·kr per axis: the ½ of e_R and the minus of the PD folded in."""
+    kw: tuple[float, float, float]
+    """−c·J·kw per axis."""
+
+
+def fold_gains(
+    gains: ControlGains,
+    mass: float,
+    inertia: Sequence[float],
+    mixer: np.ndarray,
+    gravity: float,
+    dt: float,
+) -> FoldedGains:
+    """The constants of the fast laws: the mixer's column scales fold into force and torque gains."""
+    g = gains
+    c_t, c_x, c_y, c_z = x_mixer_scales(mixer)
+    jx, jy, jz = (float(v) for v in inertia)
+    km = c_t * mass
+    fmax_xy = km * g.max_acc_xy
+    return FoldedGains(
+        km=km,
+        kp_xy=km * g.kp_xy,
+        kd_xy=km * g.kd_xy,
+        kp_z=g.kp_z,
+        kd_z=g.kd_z,
+        ki_dt_xy=g.ki_xy * dt,
+        ki_dt_z=g.ki_z * dt,
+        zone=g.integral_zone,
+        imax_xy=g.max_integral_acc_xy,
+        imax_z=g.max_integral_acc,
+        fmax_xy=fmax_xy,
+        fmax_xy2=fmax_xy**2,
+        amax_z=g.max_acc_z,
+        gravity=gravity,
+        kr=(-0.5 * c_x * jx * g.kr_xy, -0.5 * c_y * jy * g.kr_xy, -0.5 * c_z * jz * g.kr_z),
+        kw=(-c_x * jx * g.kw_xy, -c_y * jy * g.kw_xy, -c_z * jz * g.kw_z),
+    )
 
 
 def allocation_matrix(model: mujoco.MjModel, body: int) -> np.ndarray:
@@ -101,6 +199,9 @@ class QuadController:
         self.mixer = np.linalg.inv(allocation_matrix(model, body))
         self.ctrl_low = tuple(float(v) for v in model.actuator_ctrlrange[:, 0])
         self.ctrl_high = tuple(float(v) for v in model.actuator_ctrlrange[:, 1])
+        self.folded = fold_gains(
+            self.gains, self.mass, self.inertia, self.mixer, self.gravity, self.dt
+        )
         self.law: RowLaw = self._build_law()
         self.command: ControlLaw = self._build()
 
@@ -115,7 +216,7 @@ class QuadController:
 
     def _build(self) -> ControlLaw:
         law = self.law
-        iz = 0.0
+        ix = iy = iz = 0.0
 
         def command(
             px: float,
@@ -127,29 +228,19 @@ class QuadController:
             ty: float,
             tz: float,
         ) -> tuple[float, float, float, float]:
-            nonlocal iz
-            f0, f1, f2, f3, iz = law(px, py, pz, qpos, qvel, tx, ty, tz, iz)
+            nonlocal ix, iy, iz
+            f0, f1, f2, f3, ix, iy, iz = law(px, py, pz, qpos, qvel, tx, ty, tz, ix, iy, iz)
             return f0, f1, f2, f3
 
         return command
 
     def _build_law(self) -> RowLaw:
-        g = self.gains
-        # the mixer's column scales are folded into the force and torque gains (see x_mixer_scales)
-        c_t, c_x, c_y, c_z = x_mixer_scales(self.mixer)
-        jx, jy, jz = self.inertia
-        # the ½ of e_R and the minus signs of the PD are folded into the attitude gains too
-        kr_x, kr_y, kr_z = (
-            -0.5 * c_x * jx * g.kr_xy,
-            -0.5 * c_y * jy * g.kr_xy,
-            -0.5 * c_z * jz * g.kr_z,
-        )
-        kw_x, kw_y, kw_z = -c_x * jx * g.kw_xy, -c_y * jy * g.kw_xy, -c_z * jz * g.kw_z
-        km = c_t * self.mass
-        kp_xy, kd_xy, kp_z, kd_z = km * g.kp_xy, km * g.kd_xy, g.kp_z, g.kd_z
-        ki_dt, zone, imax = g.ki_z * self.dt, g.integral_zone, g.max_integral_acc
-        fmax_xy2, fmax_xy, amax_z = (km * g.max_acc_xy) ** 2, km * g.max_acc_xy, g.max_acc_z
-        grav = self.gravity
+        k = self.folded
+        kr_x, kr_y, kr_z = k.kr
+        kw_x, kw_y, kw_z = k.kw
+        km, kp_xy, kd_xy, kp_z, kd_z = k.km, k.kp_xy, k.kd_xy, k.kp_z, k.kd_z
+        ki_xy, ki_z, zone, imax_xy, imax_z = k.ki_dt_xy, k.ki_dt_z, k.zone, k.imax_xy, k.imax_z
+        fmax_xy2, fmax_xy, amax_z, grav = k.fmax_xy2, k.fmax_xy, k.amax_z, k.gravity
         lo0, lo1, lo2, lo3 = self.ctrl_low
         hi0, hi1, hi2, hi3 = self.ctrl_high
         sqrt = math.sqrt
@@ -163,20 +254,28 @@ class QuadController:
             tx: float,
             ty: float,
             tz: float,
+            ix: float,
+            iy: float,
             iz: float,
-        ) -> tuple[float, float, float, float, float]:
+        ) -> tuple[float, float, float, float, float, float, float]:
             _, _, _, qw, qx, qy, qz = qpos
             vx, vy, vz, wx, wy, wz = qvel
-            # position loop: PD, plus an altitude integral (for an unknown mass) near the target
-            ez = tz - pz
+            # position loop: PD plus integrals that run only near the target (anti-windup)
+            ex, ey, ez = tx - px, ty - py, tz - pz
             if -zone < ez < zone:
-                iz += ki_dt * ez
-                iz = imax if iz > imax else -imax if iz < -imax else iz
+                iz += ki_z * ez
+                iz = imax_z if iz > imax_z else -imax_z if iz < -imax_z else iz
+            if -zone < ex < zone:
+                ix += ki_xy * ex
+                ix = imax_xy if ix > imax_xy else -imax_xy if ix < -imax_xy else ix
+            if -zone < ey < zone:
+                iy += ki_xy * ey
+                iy = imax_xy if iy > imax_xy else -imax_xy if iy < -imax_xy else iy
             az = kp_z * ez - kd_z * vz + iz
             az = amax_z if az > amax_z else -amax_z if az < -amax_z else az
             # force per motor-thrust unit (mass and mixer scale folded in), horizontal part clipped
-            fx = kp_xy * (tx - px) - kd_xy * vx
-            fy = kp_xy * (ty - py) - kd_xy * vy
+            fx = kp_xy * ex - kd_xy * vx + km * ix
+            fy = kp_xy * ey - kd_xy * vy + km * iy
             fz = km * (az + grav)
             h2 = fx * fx + fy * fy
             if h2 > fmax_xy2:
@@ -200,11 +299,11 @@ class QuadController:
             m2 = fy * fy + fz * fz
             big_m = sqrt(m2)
             i_n, i_m = 1.0 / sqrt(fx * fx + m2), 1.0 / big_m
-            k = fx * i_m
+            k_ = fx * i_m
             erx = i_n * s1 + i_m * (fy * r22 - fz * r12)
-            ery = i_n * (big_m * r02 - s0 - k * (thrust - fx * r02))
-            erz = i_m * (fz * r10 - fy * r20) + i_n * (k * (s1 - fx * r01) - big_m * r01)
-            # PD torques J·(−kr·e_R − kw·ω), gains negated and scaled at build time
+            ery = i_n * (big_m * r02 - s0 - k_ * (thrust - fx * r02))
+            erz = i_m * (fz * r10 - fy * r20) + i_n * (k_ * (s1 - fx * r01) - big_m * r01)
+            # PD torques J·(−kr·e_R − kw·ω), gains negated and scaled by fold_gains
             tau_x = kr_x * erx + kw_x * wx
             tau_y = kr_y * ery + kw_y * wy
             tau_z = kr_z * erz + kw_z * wz
@@ -217,10 +316,53 @@ class QuadController:
                 lo1 if f1 < lo1 else hi1 if f1 > hi1 else f1,
                 lo2 if f2 < lo2 else hi2 if f2 > hi2 else f2,
                 lo3 if f3 < lo3 else hi3 if f3 > hi3 else f3,
+                ix,
+                iy,
                 iz,
             )
 
         return law
+
+
+def reference_command(
+    ctrl: QuadController,
+    pos: Sequence[float],
+    qpos: Sequence[float],
+    qvel: Sequence[float],
+    target: Sequence[float],
+    integral: Sequence[float],
+) -> tuple[np.ndarray, np.ndarray]:
+    """The law of this module's docstring, written plainly: (motor forces, new integral)."""
+    g = ctrl.gains
+    e = np.subtract(target, pos)
+    ki = np.array([g.ki_xy, g.ki_xy, g.ki_z])
+    imax = np.array([g.max_integral_acc_xy, g.max_integral_acc_xy, g.max_integral_acc])
+    integral = np.array(integral, dtype=np.float64)
+    near = np.abs(e) < g.integral_zone
+    integral[near] = np.clip(integral + ki * e * ctrl.dt, -imax, imax)[near]
+    kp = np.array([g.kp_xy, g.kp_xy, g.kp_z])
+    kd = np.array([g.kd_xy, g.kd_xy, g.kd_z])
+    acc = kp * e - kd * np.asarray(qvel[:3]) + integral
+    acc[2] = np.clip(acc[2], -g.max_acc_z, g.max_acc_z)
+    h = np.linalg.norm(acc[:2])
+    if h > g.max_acc_xy:
+        acc[:2] *= g.max_acc_xy / h
+    force = ctrl.mass * (acc + [0.0, 0.0, ctrl.gravity])
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, np.asarray(qpos[3:7], dtype=np.float64))
+    rot = rot.reshape(3, 3)
+    thrust = force @ rot[:, 2]
+    b3 = force / np.linalg.norm(force)
+    b2 = np.cross(b3, [1.0, 0.0, 0.0])
+    b2 /= np.linalg.norm(b2)
+    rd = np.column_stack([np.cross(b2, b3), b2, b3])
+    skew = rd.T @ rot - rot.T @ rd
+    e_r = 0.5 * np.array([skew[2, 1], skew[0, 2], skew[1, 0]])
+    kr = np.array([g.kr_xy, g.kr_xy, g.kr_z])
+    kw = np.array([g.kw_xy, g.kw_xy, g.kw_z])
+    torque = np.asarray(ctrl.inertia) * (-kr * e_r - kw * np.asarray(qvel[3:6]))
+    forces = ctrl.mixer @ np.concatenate([[thrust], torque])
+    return np.clip(forces, ctrl.ctrl_low, ctrl.ctrl_high), integral
 
 
 X_SIGNS = np.array([[1, 1, -1, 1], [1, -1, -1, -1], [1, -1, 1, 1], [1, 1, 1, -1]], dtype=float)
