@@ -185,37 +185,44 @@ def _slow_reproduce(out, heartbeat_s: float) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
 
 
-def _wait_for(path, timeout_s: float = 120.0) -> None:
-    deadline = time.time() + timeout_s
-    while not path.exists() and time.time() < deadline:
-        time.sleep(0.1)
+def _wait_for(proc: subprocess.Popen, *patterns: str, root) -> float:
+    """Wait until a file matching one of `patterns` exists under `root`; return when it was seen.
+
+    An event, not a duration: the wait is as long as the child needs (the failsafe only ends
+    a hung child's test)."""
+    failsafe = time.monotonic() + 900
+    while not any(next(root.glob(p), None) for p in patterns):
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < failsafe, f"{patterns} never appeared"
+        time.sleep(0.05)
+    return time.monotonic()
 
 
 def test_timing_is_recorded_before_any_trial_finishes(tmp_path):
     out = tmp_path / "slow"
     proc = _slow_reproduce(out, 0.2)
     try:
-        _wait_for(out / "timing.json")
-        time.sleep(0.5)
+        _wait_for(proc, "timing.json", root=out)
         timing = json.loads((out / "timing.json").read_text())
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
     (this,) = timing["invocations"]
-    assert timing["complete"] is False and this["trials_run"] == 0 and this["wall_s"] > 0.2
+    assert timing["complete"] is False and this["trials_run"] == 0 and this["wall_s"] >= 0.2
 
 
 def test_interrupted_invocation_records_its_wall_time(tmp_path):
     out = tmp_path / "interrupted"
     proc = _slow_reproduce(out, 3600.0)
     try:
-        _wait_for(out / "runs")
-        time.sleep(1.5)
+        started = _wait_for(proc, "runs", root=out)  # the invocation's clock runs from before
+        _wait_for(proc, "runs/.*.partial/checkpoint.pt", root=out)  # the first trial is training
         assert not (out / "timing.json").exists()  # no heartbeat has written it yet
+        signalled = time.monotonic()
         proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=60)
+        proc.wait()
     finally:
         proc.kill()
         proc.wait()
     (this,) = json.loads((out / "timing.json").read_text())["invocations"]
-    assert this["wall_s"] >= 1.5 and this["trials_run"] == 0
+    assert this["wall_s"] >= signalled - started and this["trials_run"] == 0

@@ -194,7 +194,7 @@ def test_a_missing_gl_backend_is_one_clear_line(gl):
     )
     env = gl_env(gl)
     out = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60
+        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600
     )
     assert out.returncode == 0, out.stderr
     lines = out.stdout.strip().splitlines()
@@ -210,7 +210,7 @@ def test_cli_reports_a_missing_gl_backend_with_exit_code_2(tmp_path):
         env=env,
         capture_output=True,
         text=True,
-        timeout=60,
+        timeout=600,
         cwd=ROOT,
     )
     assert out.returncode == 2

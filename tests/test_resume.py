@@ -1,8 +1,6 @@
 """Interrupted training loses nothing: SIGKILL a real `train` subprocess, resume, compare the files."""
 
 import csv
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -63,22 +61,52 @@ def greedy_actions(run: Path) -> list[int]:
     return actions
 
 
-def kill_after_checkpoints(cmd: list[str], out: Path, checkpoints: int, extra_delay: float) -> None:
-    """Start training, wait until `checkpoints` checkpoint writes were seen, then SIGKILL it."""
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    ckpt = partial_dir(out) / CHECKPOINT
-    seen, last = 0, None
-    deadline = time.time() + 120
-    while seen < checkpoints and proc.poll() is None and time.time() < deadline:
-        if ckpt.exists():
-            stamp = ckpt.stat().st_mtime_ns
-            if stamp != last:
-                seen, last = seen + 1, stamp
-        time.sleep(0.002)
-    time.sleep(extra_delay)
-    if proc.poll() is None:
-        os.kill(proc.pid, signal.SIGKILL)
-    proc.wait()
+PAUSING_TRAIN = """
+import sys, time
+from pathlib import Path
+import dronenav_mj.train as train
+from dronenav_mj.cli import main
+
+pause_at, when, marker = int(sys.argv[1]), sys.argv[2], Path(sys.argv[3])
+original, writes = train.save_checkpoint, 0
+
+def pause():
+    marker.write_text("paused")
+    while True:
+        time.sleep(3600)
+
+def save_checkpoint(path, payload):
+    global writes
+    if Path(path).name == train.CHECKPOINT:
+        writes += 1
+        if writes == pause_at and when == "before":
+            pause()
+    original(path, payload)
+    if writes == pause_at and when == "after":
+        pause()
+
+train.save_checkpoint = save_checkpoint
+sys.exit(main(sys.argv[4:]))
+"""
+
+
+def kill_at_checkpoint(cmd: list[str], out: Path, checkpoint: int, when: str) -> None:
+    """Run `train` until it is about to write (`before`) or has written (`after`) its
+    `checkpoint`-th resume checkpoint, hold it there, then SIGKILL it: a progress point, not a
+    moment, so the kill lands at the same place on a fast or a loaded machine."""
+    marker = out.parent / f"{out.name}.paused"
+    argv = [sys.executable, "-c", PAUSING_TRAIN, str(checkpoint), when, str(marker), *cmd[3:]]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    failsafe = time.monotonic() + 900  # only a hung child ever reaches it
+    try:
+        while not marker.exists():
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < failsafe, "train never reached the checkpoint"
+            time.sleep(0.05)
+    finally:
+        proc.kill()
+        proc.wait()
+        proc.stderr.close()
 
 
 @pytest.mark.parametrize(
@@ -90,41 +118,35 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path: Path, algo: str, num
     ref = tmp_path / "ref"
     cmd = train_cmd(map_path, ref, algo, num_envs)
     subprocess.run(cmd, check=True, capture_output=True, timeout=300)
-    resumed = 0
-    for i, (checkpoints, delay) in enumerate([(1, 0.0), (3, 0.05), (6, 0.01)]):
+    for i, (checkpoint, when) in enumerate([(1, "after"), (3, "before"), (6, "after")]):
         out = tmp_path / f"killed{i}"
-        kill_after_checkpoints(train_cmd(map_path, out, algo, num_envs), out, checkpoints, delay)
-        if not (out / "agent.pt").exists():
-            assert (partial_dir(out) / CHECKPOINT).is_file()
-            done = subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "dronenav_mj",
-                    "train",
-                    "--resume",
-                    str(out),
-                    "--no-progress",
-                ],
-                capture_output=True,
-                text=True,
-                timeout=300,
-            )
-            assert done.returncode == 0, done.stderr
-            resumed += 1
+        kill_at_checkpoint(train_cmd(map_path, out, algo, num_envs), out, checkpoint, when)
+        assert not (out / "agent.pt").exists() and (partial_dir(out) / CHECKPOINT).is_file()
+        done = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "dronenav_mj",
+                "train",
+                "--resume",
+                str(out),
+                "--no-progress",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        assert done.returncode == 0, done.stderr
         assert metrics_without_wall(out) == metrics_without_wall(ref)
         assert greedy_actions(out) == greedy_actions(ref)
         assert not partial_dir(out).exists()
-    assert resumed >= 2  # the kills landed mid-run
 
 
 def test_fresh_train_refuses_to_clobber_an_interrupted_run(tmp_path: Path):
     map_path = tmp_path / "tiny.txt"
     map_path.write_text(TINY)
     out = tmp_path / "run"
-    kill_after_checkpoints(train_cmd(map_path, out, "qlearning"), out, 1, 0.0)
-    if (out / "agent.pt").exists():
-        pytest.skip("the run finished before it could be killed")
+    kill_at_checkpoint(train_cmd(map_path, out, "qlearning"), out, 1, "after")
     proc = subprocess.run(train_cmd(map_path, out, "qlearning"), capture_output=True, text=True)
     assert proc.returncode == 2 and "--resume" in proc.stderr
     assert (partial_dir(out) / CHECKPOINT).is_file()

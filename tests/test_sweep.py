@@ -108,14 +108,14 @@ def test_workers_exit_when_the_sweep_is_killed(tmp_path: Path):
         start_new_session=True,
     )  # fmt: skip
     try:
-        deadline = time.time() + 120
-        while len(list((out / "trials").glob(".*.partial"))) < 2 and time.time() < deadline:
+        failsafe = time.monotonic() + 900  # events, not durations: only a hung child hits it
+        while len(list((out / "trials").glob(".*.partial"))) < 2:
+            assert proc.poll() is None and time.monotonic() < failsafe
             time.sleep(0.2)
         assert len(_live_members(proc.pid)) >= 3  # the sweep and its two workers
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
-        deadline = time.time() + 20
-        while _live_members(proc.pid) and time.time() < deadline:
+        while _live_members(proc.pid) and time.monotonic() < failsafe:
             time.sleep(0.2)
         assert _live_members(proc.pid) == []
     finally:
