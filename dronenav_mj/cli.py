@@ -183,6 +183,8 @@ def build_parser() -> argparse.ArgumentParser:
     ps.add_argument("map")
     ps.add_argument("--start", type=_cell, default=None)
     ps.add_argument("--goal", type=_cell, default=None)
+    ps.add_argument("--scen", default=None, help="Moving AI .scen file, or random[:SEED]")
+    ps.add_argument("--agents", type=_positive_int, default=None, help="the first K drones")
     ps.add_argument("--json", action="store_true")
     return parser
 
@@ -473,6 +475,8 @@ def cmd_maps(args: argparse.Namespace) -> int:
         for name, desc in BUILTIN_DESCRIPTIONS.items():
             print(f"{name:<24} {desc}")
         return 0
+    if args.scen is not None or args.agents is not None or load_map(args.map).agents:
+        return _show_scenario(args)
     grid = load_map(args.map, args.start, args.goal)
     info = grid.to_dict()
     if args.json:
@@ -485,6 +489,29 @@ def cmd_maps(args: argparse.Namespace) -> int:
     print(grid.to_text(), end="")
     print(f"size {grid.size}x{grid.size}, {len(grid.obstacles)} obstacles")
     print(f"start {grid.start}, goal {grid.goal}, A* optimal length {info['optimal_length']}")
+    return 0
+
+
+def _show_scenario(args: argparse.Namespace) -> int:
+    """`maps show MAP --scen FILE --agents K`: the drones and the MAPF optimum (CBS)."""
+    from dronenav_mj.mapf import solve
+    from dronenav_mj.scenarios import load_scenario
+
+    if args.start is not None or args.goal is not None:
+        raise UserError("--start/--goal name one drone; a scenario names every drone's")
+    scenario = load_scenario(args.map, args.scen, args.agents)
+    plan = solve(scenario.grid, scenario.starts, scenario.goals)
+    pairs = [[list(s), list(g)] for s, g in zip(scenario.starts, scenario.goals)]
+    if args.json:
+        grid = scenario.grid
+        info = {"size": grid.size, "obstacles": sorted([list(c) for c in grid.obstacles])}
+        print(json.dumps({**info, "agents": pairs, **plan.to_dict()}))
+        return 0
+    print(scenario.grid.to_text(), end="")
+    for i, (s, g) in enumerate(zip(scenario.starts, scenario.goals)):
+        print(f"drone_{i}: {s} -> {g}, {len(plan.paths[i]) - 1} steps")
+    kind = "optimum (CBS)" if plan.optimal else "plan (prioritized, not proven optimal)"
+    print(f"{kind}: sum of costs {plan.sum_of_costs}, makespan {plan.makespan}")
     return 0
 
 

@@ -18,6 +18,8 @@ MAX_SIZE = 512
 NEIGHBOURS: tuple[Cell, ...] = ((0, 1), (0, -1), (-1, 0), (1, 0))
 
 TEXT_FREE, TEXT_OBSTACLE, TEXT_START, TEXT_GOAL = ".", "#", "S", "G"
+AGENT_PREFIX = "agent:"
+"""A line `agent: sx,sy gx,gy` after the grid adds a drone (docs: the multi-drone world)."""
 MOVINGAI_PASSABLE = frozenset(".GS")
 MOVINGAI_BLOCKED = frozenset("@OTW")
 
@@ -31,6 +33,8 @@ class GridMap:
     start: Cell
     goal: Cell
     name: str = field(default="", compare=False)
+    agents: tuple[tuple[Cell, Cell], ...] = ()
+    """The (start, goal) of each drone named by `agent:` lines; empty for a one-drone map."""
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, (int, np.integer)):
@@ -48,6 +52,21 @@ class GridMap:
             if not self.in_bounds(cell):
                 raise ValueError(f"obstacle {cell} lies outside the {self.size}x{self.size} grid")
         self.check_pair(self.start, self.goal)
+        agents = tuple(
+            (_as_cell(s, "agent start"), _as_cell(g, "agent goal")) for s, g in self.agents
+        )
+        object.__setattr__(self, "agents", agents)
+        for i, (s, g) in enumerate(agents):
+            self.check_agent(s, g, agents[:i])
+
+    def check_agent(self, start: Cell, goal: Cell, others: Iterable[tuple[Cell, Cell]]) -> None:
+        """check_pair, and ValueError when the start or goal is another drone's."""
+        self.check_pair(start, goal)
+        for s, g in others:
+            if s == start:
+                raise ValueError(f"two drones start in {start}")
+            if g == goal:
+                raise ValueError(f"two drones have the goal {goal}")
 
     def in_bounds(self, cell: Cell) -> bool:
         """Whether a cell lies inside the grid."""
@@ -77,6 +96,7 @@ class GridMap:
             self.start if start is None else start,
             self.goal if goal is None else goal,
             self.name,
+            self.agents,
         )
 
     def occupancy(self) -> np.ndarray:
@@ -130,6 +150,7 @@ class GridMap:
                 else:
                     row.append(TEXT_FREE)
             rows.append("".join(row))
+        rows += [f"{AGENT_PREFIX} {s[0]},{s[1]} {g[0]},{g[1]}" for s, g in self.agents]
         return "\n".join(rows) + "\n"
 
     def to_dict(self) -> dict:
@@ -251,10 +272,16 @@ def dead_ends(grid: GridMap) -> list[Cell]:
 
 
 def parse_text(text: str, source: str = "<text>", name: str = "") -> GridMap:
-    """Parse the ASCII format (`.` free, `#` obstacle, `S`, `G`; first line is the north row)."""
+    """Parse the ASCII format (`.` free, `#` obstacle, `S`, `G`, then `agent:` lines; north first)."""
     lines = [ln.rstrip("\r") for ln in text.split("\n")]
-    while lines and lines[-1].strip() == "":
+    while lines and (lines[-1].startswith(AGENT_PREFIX) or not lines[-1].strip()):
         lines.pop()
+    agent_lines = [
+        (i, line.strip())
+        for i, line in enumerate(text.split("\n")[len(lines) :], len(lines) + 1)
+        if line.strip()
+    ]
+    agents = [_parse_agent(line, f"{source}:{i}") for i, line in agent_lines]
     if not lines:
         raise ValueError(f"{source}: empty map")
     width = len(lines[0])
@@ -281,9 +308,31 @@ def parse_text(text: str, source: str = "<text>", name: str = "") -> GridMap:
                 goals.append(((x, y), i + 1, x + 1))
             elif ch != TEXT_FREE:
                 raise ValueError(f"{source}:{i + 1}:{x + 1}: unknown character {ch!r}")
-    start = _single(starts, "S", source)
-    goal = _single(goals, "G", source)
-    return _build(n, obstacles, start, goal, source, name)
+    where = source
+    if agents and not starts and not goals:
+        start, goal = agents[0]
+        where = f"{source}:{agent_lines[0][0]}"
+    else:
+        start = _single(starts, "S", source)
+        goal = _single(goals, "G", source)
+    grid = _build(n, obstacles, start, goal, where, name)
+    for i, (s, g) in enumerate(agents):
+        try:
+            grid.check_agent(s, g, agents[:i])
+        except ValueError as exc:
+            raise ValueError(f"{source}:{agent_lines[i][0]}: {exc}") from None
+    return GridMap(n, grid.obstacles, start, goal, name, tuple(agents))
+
+
+def _parse_agent(line: str, where: str) -> tuple[Cell, Cell]:
+    parts = line[len(AGENT_PREFIX) :].split()
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        start, goal = (tuple(int(v) for v in p.split(",")) for p in parts)
+        return _as_cell(start, "start"), _as_cell(goal, "goal")
+    except ValueError:
+        raise ValueError(f"{where}: expected 'agent: sx,sy gx,gy', got {line!r}") from None
 
 
 def parse_movingai(
