@@ -15,3 +15,22 @@ __version__ = "0.1.0"
 from dronenav_mj.registration import register_envs as _register_envs  # noqa: E402
 
 _register_envs()
+
+
+def parallel_env(
+    map: object = "open10",
+    agents: int | None = None,
+    scen: object = None,
+    world: str = "grid",
+    **kwargs: object,
+) -> object:
+    """K drones on one map as a PettingZoo ParallelEnv: `world` "grid" or "physics"."""
+    if world == "grid":
+        from dronenav_mj.envs.multi_grid import MultiGridEnv
+
+        return MultiGridEnv(map, agents, scen, **kwargs)  # type: ignore[arg-type]
+    if world == "physics":
+        from dronenav_mj.envs.multi_physics import MultiQuadEnv
+
+        return MultiQuadEnv(map, agents, scen, **kwargs)  # type: ignore[arg-type]
+    raise ValueError(f"unknown world {world!r} (choose from grid, physics)")

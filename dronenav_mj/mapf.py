@@ -26,6 +26,8 @@ import numpy as np
 from dronenav_mj.maps import NEIGHBOURS, Cell, GridMap
 
 VERTEX, SWAP = "vertex", "swap"
+HOVER = len(NEIGHBOURS)
+"""The action id of hovering in place (the last one, only with `allow_wait=True`)."""
 Path = list[Cell]
 
 
@@ -143,6 +145,20 @@ def check_plan(
     if hit is not None:
         i, j, kind, t = hit
         raise ValueError(f"drones {i} and {j}: {kind} conflict at t={t}")
+
+
+def path_actions(grid: GridMap, path: Sequence[Cell], allow_wait: bool = False) -> list[int]:
+    """The actions that fly a path: a move per step, a wait as an off-grid move (else hover)."""
+    actions = []
+    for (x0, y0), (x1, y1) in zip(path, path[1:]):
+        if (x0, y0) != (x1, y1):
+            actions.append(NEIGHBOURS.index((x1 - x0, y1 - y0)))
+            continue
+        off = [a for a, (dx, dy) in enumerate(NEIGHBOURS) if not grid.in_bounds((x0 + dx, y0 + dy))]
+        if not off and not allow_wait:
+            raise ValueError(f"a wait in {(x0, y0)}, which has no off-grid move")
+        actions.append(off[0] if off else HOVER)
+    return actions
 
 
 # ---------------------------------------------------------------- one drone in space and time
@@ -371,7 +387,7 @@ def joint_optimum(
 
 
 __all__ = [
-    "NEIGHBOURS",
+    "HOVER",
     "Constraints",
     "NoPlan",
     "Plan",
@@ -380,6 +396,7 @@ __all__ = [
     "check_plan",
     "first_conflict",
     "joint_optimum",
+    "path_actions",
     "prioritized",
     "solve",
     "space_time_astar",

@@ -1,0 +1,219 @@
+"""What the multi-drone grid and physics worlds share: scenarios, spaces, observations, rewards.
+
+Every array is laid out (B, K): B copies of the map, K drones each; cells are flat indices
+y·N + x as in `GridLookup`. A drone is *present* from its start until it reaches its goal
+(it leaves the map: MAPF's disappear at target) or collides.
+
+Observations (float32 in [-1, 1]) are the single drone's (`mdp.py`) with the other present
+drones added:
+
+- `paper`: `[x, y, d, o]` with `o` = 1 when a neighbour cell holds a pillar *or a drone*;
+- `relative`: the single drone's 8 values, then for the `nearest` closest other drones
+  (Manhattan distance, ties by index) `(dx, dy)/(N−1)` and 1, zeros for missing ones;
+- `patch`: the single drone's `patch`, then a second k×k channel with the other drones.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from gymnasium import spaces
+
+from dronenav_mj import mdp
+from dronenav_mj.envs.grid_vector import (
+    CODE_OUTCOMES,
+    COLLISION,
+    GOAL,
+    KEEPS_DISTANCE,
+    MOVE,
+    OFF_GRID,
+    RESET,
+    GridLookup,
+)
+from dronenav_mj.mapf import HOVER
+from dronenav_mj.maps import GridMap
+from dronenav_mj.scenarios import RANDOM, Scenario, load_scenario, random_scenario
+
+AGENT_PREFIX = "drone_"
+DEFAULT_NEAREST = 3
+PILLAR = "pillar"
+
+__all__ = ["COLLISION", "GOAL", "MOVE", "OFF_GRID", "RESET", "MultiTask", "agent_names"]
+
+
+def check_action(action: object, n: int) -> int:
+    """The action as an int in 0..n-1, or ValueError naming the bad value."""
+    try:
+        a = int(action)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be an integer in 0..{n - 1}, got {action!r}") from None
+    if a != action or not 0 <= a < n:
+        raise ValueError(f"action must be an integer in 0..{n - 1}, got {action!r}")
+    return a
+
+
+def agent_names(k: int) -> list[str]:
+    """drone_0, drone_1, ... (PettingZoo's name_i convention)."""
+    return [f"{AGENT_PREFIX}{i}" for i in range(k)]
+
+
+class MultiTask:
+    """The multi-drone task: scenario, spaces, reward table and the observation of every drone."""
+
+    def __init__(
+        self,
+        map: GridMap | str | Path,
+        agents: int | None = None,
+        scen: str | Path | None = None,
+        obs_mode: str = "paper",
+        reward: mdp.RewardConfig | dict | None = None,
+        max_episode_steps: int | None = None,
+        allow_wait: bool = False,
+        patch_size: int = mdp.DEFAULT_PATCH,
+        nearest: int = DEFAULT_NEAREST,
+        seed: int = 0,
+    ) -> None:
+        self.random = scen is not None and str(scen) == RANDOM
+        self.scenario: Scenario = load_scenario(map, scen, agents, seed, allow_wait)
+        self.grid = self.scenario.grid
+        self.k = self.scenario.agents
+        self.task = mdp.NavTask(
+            self.grid, obs_mode, reward, max_episode_steps, patch_size=patch_size
+        )
+        if isinstance(nearest, bool) or not isinstance(nearest, int) or nearest < 0:
+            raise ValueError(f"nearest must be a non-negative integer, got {nearest!r}")
+        if not isinstance(allow_wait, bool):
+            raise ValueError(f"allow_wait must be true or false, got {allow_wait!r}")
+        self.allow_wait = allow_wait
+        self.obs_mode = obs_mode
+        self.patch_size = patch_size
+        self.nearest = nearest
+        self.max_episode_steps = self.task.max_episode_steps
+        self.reward = self.task.reward
+        self.names = agent_names(self.k)
+        self.lookup = GridLookup(self.grid, obs_mode, patch_size)
+        self.reward_by_code = np.array(
+            [*(mdp.outcome_reward(self.reward, o) for o in CODE_OUTCOMES), 0.0]
+        )
+        size = mdp.obs_size(obs_mode, patch_size)
+        size += {"paper": 0, "relative": 3 * nearest, "patch": patch_size**2}[obs_mode]
+        self.observation_space = spaces.Box(-1.0, 1.0, (size,), dtype=np.float32)
+        self.action_space = spaces.Discrete(5 if allow_wait else 4)
+        self.obs_scale = np.ones(size)
+        self.obs_scale[: len(self.task.obs_scale)] = self.task.obs_scale
+        if obs_mode == "relative":
+            self.obs_scale[8::3] = self.grid.size - 1
+            self.obs_scale[9::3] = self.grid.size - 1
+
+    def flat(self, cells: tuple) -> np.ndarray:
+        """Flat indices of (x, y) cells."""
+        return np.array([y * self.grid.size + x for x, y in cells], dtype=np.intp)
+
+    def draw(self, rng: np.random.Generator) -> Scenario:
+        """The scenario of a new episode: the fixed one, or a fresh random one."""
+        if not self.random:
+            return self.scenario
+        return random_scenario(self.grid, self.k, int(rng.integers(1 << 31)), self.allow_wait)
+
+    def distance(self, cells: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Manhattan distance of each drone to its goal."""
+        lk = self.lookup
+        return np.abs(lk.x[cells] - lk.x[goals]) + np.abs(lk.y[cells] - lk.y[goals])
+
+    def rewards(
+        self, code: np.ndarray, d_before: np.ndarray, cells_after: np.ndarray, goals: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Reward, outcome term and distance after, per drone, by the single drone's table."""
+        d_after = np.where(KEEPS_DISTANCE[code], d_before, self.distance(cells_after, goals))
+        base = self.reward_by_code[code]
+        return base + self.reward.distance_shaping * (d_before - d_after), base, d_after
+
+    def observe(self, cells: np.ndarray, present: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Observations (B, K, D) of drones at `cells`; the others seen are the `present` ones."""
+        b, k = cells.shape
+        lk = self.lookup
+        n = self.grid.size
+        base = lk.observe(cells.reshape(-1), lk.x[goals].reshape(-1), lk.y[goals].reshape(-1))
+        base = base.reshape(b, k, -1)
+        occ = np.zeros((b, n * n), dtype=bool)
+        rows = np.repeat(np.arange(b), k).reshape(b, k)
+        occ[rows[present], cells[present]] = True
+        if self.obs_mode == "paper":
+            near = np.zeros((b, k), dtype=bool)
+            for a in range(4):
+                move = cells * 4 + a
+                inside = lk.move_code[move] != OFF_GRID
+                near |= inside & occ[rows, lk.next_cell[move]]
+            base[:, :, 3] = np.maximum(base[:, :, 3], near)
+            return base
+        if self.obs_mode == "relative":
+            return np.concatenate([base, self._nearest(cells, present)], axis=2)
+        return np.concatenate([base, self._drone_patch(cells, occ, rows)], axis=2)
+
+    def _nearest(self, cells: np.ndarray, present: np.ndarray) -> np.ndarray:
+        lk = self.lookup
+        b, k = cells.shape
+        m = self.nearest
+        out = np.zeros((b, k, 3 * m), dtype=np.float32)
+        if m == 0 or k == 1:
+            return out
+        dx = lk.x[cells][:, None, :] - lk.x[cells][:, :, None]
+        dy = lk.y[cells][:, None, :] - lk.y[cells][:, :, None]
+        seen = present[:, None, :] & ~np.eye(k, dtype=bool)[None]
+        dist = np.where(seen, np.abs(dx) + np.abs(dy), 1 << 20)
+        order = np.argsort(dist, axis=2, kind="stable")[:, :, :m]
+        n1 = self.grid.size - 1
+        for slot in range(min(m, k - 1)):
+            j = order[:, :, slot : slot + 1]
+            ok = np.take_along_axis(seen, j, 2)[:, :, 0]
+            out[:, :, 3 * slot] = np.where(ok, np.take_along_axis(dx, j, 2)[:, :, 0] / n1, 0)
+            out[:, :, 3 * slot + 1] = np.where(ok, np.take_along_axis(dy, j, 2)[:, :, 0] / n1, 0)
+            out[:, :, 3 * slot + 2] = ok
+        return out
+
+    def _drone_patch(self, cells: np.ndarray, occ: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        lk = self.lookup
+        n = self.grid.size
+        h = self.patch_size // 2
+        pad = np.pad(occ.reshape(-1, n, n), ((0, 0), (h, h), (h, h)))
+        px, py = lk.x[cells] + h, lk.y[cells] + h
+        out = [
+            pad[rows, py + oy, px + ox] for oy in range(h, -h - 1, -1) for ox in range(-h, h + 1)
+        ]
+        patch = np.stack(out, axis=2).astype(np.float32)
+        patch[:, :, (self.patch_size**2) // 2] = 0.0  # the drone itself
+        return patch
+
+    def step_codes(
+        self, cells: np.ndarray, present: np.ndarray, actions: np.ndarray, goals: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The grid rules: outcome code, cell after and the drone-drone hit matrix (B, K, K)."""
+        lk = self.lookup
+        hover = actions == HOVER
+        move = cells * 4 + np.where(hover, 0, actions)
+        nxt = np.where(hover, cells, lk.next_cell[move])
+        code = np.where(hover, MOVE, lk.move_code[move])
+        code = np.where((code == MOVE) & (nxt == goals), GOAL, code)
+        code = np.where(present, code, RESET)
+        return self.drone_conflicts(cells, nxt, code)
+
+    def drone_conflicts(
+        self, cells: np.ndarray, nxt: np.ndarray, code: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Vertex and swap conflicts among the drones still flying: a collision for each of them."""
+        k = cells.shape[1]
+        flying = (code != RESET) & (code != COLLISION)
+        pair = flying[:, :, None] & flying[:, None, :] & ~np.eye(k, dtype=bool)[None]
+        vertex = nxt[:, :, None] == nxt[:, None, :]
+        swap = (nxt[:, :, None] == cells[:, None, :]) & (cells[:, :, None] == nxt[:, None, :])
+        hit = pair & (vertex | swap)
+        code = np.where(hit.any(axis=2), COLLISION, code)
+        return code, nxt, hit
+
+    def collision_with(self, code: np.ndarray, hit: np.ndarray) -> list[str]:
+        """What one drone (its code, its row of the hit matrix) collided with: drones or a pillar."""
+        if code != COLLISION:
+            return []
+        drones = [self.names[j] for j in np.flatnonzero(hit)]
+        return drones or [PILLAR]
