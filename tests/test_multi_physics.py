@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from pettingzoo.test import parallel_api_test
+from test_multi_grid import CROSS
 
 import dronenav_mj
 from dronenav_mj import mapf
@@ -14,17 +15,6 @@ from dronenav_mj.multi_rollout import (
     random_joint,
     replay,
 )
-
-CROSS = """\
-.....
-.#.#.
-.....
-.#.#.
-.....
-agent: 0,2 4,2
-agent: 4,2 0,2
-agent: 2,0 2,4
-"""
 
 
 def test_one_scene_holds_every_drone():

@@ -16,9 +16,11 @@ drones added:
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from pettingzoo import ParallelEnv
 
 from dronenav_mj import mdp
 from dronenav_mj.envs.grid_vector import (
@@ -39,7 +41,16 @@ AGENT_PREFIX = "drone_"
 DEFAULT_NEAREST = 3
 PILLAR = "pillar"
 
-__all__ = ["COLLISION", "GOAL", "MOVE", "OFF_GRID", "RESET", "MultiTask", "agent_names"]
+__all__ = [
+    "COLLISION",
+    "GOAL",
+    "MOVE",
+    "OFF_GRID",
+    "RESET",
+    "MultiDroneEnv",
+    "MultiTask",
+    "agent_names",
+]
 
 
 def check_action(action: object, n: int) -> int:
@@ -217,3 +228,81 @@ class MultiTask:
             return []
         drones = [self.names[j] for j in np.flatnonzero(hit)]
         return drones or [PILLAR]
+
+
+class MultiDroneEnv(ParallelEnv):
+    """The PettingZoo surface both multi-drone worlds share: agents, spaces, the per-agent dicts."""
+
+    task: MultiTask
+
+    def _setup_agents(self, task: MultiTask) -> None:
+        self.task = task
+        self.possible_agents = list(task.names)
+        self.agents: list[str] = []
+        self.observation_spaces = {a: task.observation_space for a in self.possible_agents}
+        self.action_spaces = {a: task.action_space for a in self.possible_agents}
+
+    def observation_space(self, agent: str) -> Any:
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str) -> Any:
+        return self.action_spaces[agent]
+
+    def _joint_action(self, actions: dict[str, Any]) -> np.ndarray:
+        """The live agents' actions as a (K,) array (0 for drones that are gone)."""
+        if not self.agents:
+            raise RuntimeError("every drone is done: call reset()")
+        joint = np.zeros(self.task.k, dtype=np.intp)
+        for name in self.agents:
+            if name not in actions:
+                raise ValueError(f"no action for {name}")
+            i = self.possible_agents.index(name)
+            joint[i] = check_action(actions[name], self.task.action_space.n)
+        return joint
+
+    def _cell(self, flat: int) -> tuple[int, int]:
+        lk = self.task.lookup
+        return int(lk.x[flat]), int(lk.y[flat])
+
+    def _reset_dicts(
+        self, obs: np.ndarray, cells: np.ndarray, goals: np.ndarray, **extra: Any
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+        self.agents = list(self.possible_agents)
+        infos = {
+            a: {"cell": self._cell(cells[i]), "goal": self._cell(goals[i]), **extra}
+            for i, a in enumerate(self.agents)
+        }
+        return {a: obs[i] for i, a in enumerate(self.agents)}, infos
+
+    def _step_dicts(
+        self,
+        obs: np.ndarray,
+        reward: np.ndarray,
+        terminated: np.ndarray,
+        truncated: np.ndarray,
+        code: np.ndarray,
+        cells: np.ndarray,
+        base: np.ndarray,
+        collision_with: list[list[str]],
+        extra: list[dict[str, Any]] | None = None,
+    ) -> tuple[dict, dict, dict, dict, dict]:
+        """The per-agent dicts of a step for the live agents; finished agents leave `agents`."""
+        out: tuple[dict, dict, dict, dict, dict] = ({}, {}, {}, {}, {})
+        for name in self.agents:
+            i = self.possible_agents.index(name)
+            c = int(code[i])
+            out[0][name] = obs[i]
+            out[1][name] = float(reward[i])
+            out[2][name] = bool(terminated[i])
+            out[3][name] = bool(truncated[i])
+            out[4][name] = {
+                "is_success": c == GOAL,
+                "collision": c == COLLISION,
+                "off_grid": c == OFF_GRID,
+                "collision_with": collision_with[i],
+                "cell": self._cell(cells[i]),
+                "reward_outcome": float(base[i]),
+                **(extra[i] if extra else {}),
+            }
+        self.agents = [a for a in self.agents if not (out[2][a] or out[3][a])]
+        return out

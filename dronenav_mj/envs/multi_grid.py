@@ -15,14 +15,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pettingzoo import ParallelEnv
 
 from dronenav_mj.envs.multi_core import (
     COLLISION,
     GOAL,
     OFF_GRID,
+    MultiDroneEnv,
     MultiTask,
-    check_action,
 )
 from dronenav_mj.maps import GridMap
 
@@ -105,7 +104,6 @@ class MultiGridVectorEnv:
             "hit": hit,
             "code": code,
             "reward_outcome": base,
-            "cell": np.stack([self.task.lookup.x[self.cells], self.task.lookup.y[self.cells]], -1),
         }
         self.present &= ~truncated
         self.done |= ~self.present.any(axis=1) & ~resetting
@@ -114,7 +112,7 @@ class MultiGridVectorEnv:
         return obs, np.where(stepped, reward, 0.0), terminated, truncated, info
 
 
-class MultiGridEnv(ParallelEnv):
+class MultiGridEnv(MultiDroneEnv):
     """K drones on one grid map as a PettingZoo ParallelEnv (agents drone_0, drone_1, ...)."""
 
     metadata = {
@@ -137,62 +135,30 @@ class MultiGridEnv(ParallelEnv):
         self.core = MultiGridVectorEnv(
             1, autoreset=False, map=map, agents=agents, scen=scen, **task_kwargs
         )
-        self.task = self.core.task
+        self._setup_agents(self.core.task)
         self.render_mode = render_mode
-        self.possible_agents = list(self.task.names)
-        self.agents: list[str] = []
-        self.observation_spaces = {a: self.task.observation_space for a in self.possible_agents}
-        self.action_spaces = {a: self.task.action_space for a in self.possible_agents}
-
-    def observation_space(self, agent: str) -> Any:
-        return self.observation_spaces[agent]
-
-    def action_space(self, agent: str) -> Any:
-        return self.action_spaces[agent]
 
     def reset(
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
         obs = self.core.reset(seed=seed)[0]
-        self.agents = list(self.possible_agents)
-        lk = self.task.lookup
-        infos = {
-            name: {
-                "cell": (int(lk.x[self.core.cells[0, i]]), int(lk.y[self.core.cells[0, i]])),
-                "goal": (int(lk.x[self.core.goals[0, i]]), int(lk.y[self.core.goals[0, i]])),
-            }
-            for i, name in enumerate(self.possible_agents)
-        }
-        return {a: obs[i] for i, a in enumerate(self.possible_agents)}, infos
+        return self._reset_dicts(obs, self.core.cells[0], self.core.goals[0])
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        if not self.agents:
-            raise RuntimeError("every drone is done: call reset()")
-        index = {a: i for i, a in enumerate(self.possible_agents)}
-        joint = np.zeros((1, self.task.k), dtype=np.intp)
-        for name in self.agents:
-            if name not in actions:
-                raise ValueError(f"no action for {name}")
-            joint[0, index[name]] = check_action(actions[name], self.task.action_space.n)
-        obs, reward, term, trunc, info = self.core.step(joint)
-        out: tuple[dict, dict, dict, dict, dict] = ({}, {}, {}, {}, {})
-        for name in self.agents:
-            i = index[name]
-            code = int(info["code"][0, i])
-            out[0][name] = obs[0, i]
-            out[1][name] = float(reward[0, i])
-            out[2][name] = bool(term[0, i])
-            out[3][name] = bool(trunc[0, i])
-            out[4][name] = {
-                "is_success": code == GOAL,
-                "collision": code == COLLISION,
-                "off_grid": code == OFF_GRID,
-                "collision_with": self.task.collision_with(code, info["hit"][0, i]),
-                "cell": tuple(int(v) for v in info["cell"][0, i]),
-                "reward_outcome": float(info["reward_outcome"][0, i]),
-            }
-        self.agents = [a for a in self.agents if not (out[2][a] or out[3][a])]
-        return out
+        joint = self._joint_action(actions)
+        obs, reward, term, trunc, info = self.core.step(joint[None])
+        code, hit = info["code"][0], info["hit"][0]
+        hits = [self.task.collision_with(int(code[i]), hit[i]) for i in range(self.task.k)]
+        return self._step_dicts(
+            obs[0],
+            reward[0],
+            term[0],
+            trunc[0],
+            code,
+            self.core.cells[0],
+            info["reward_outcome"][0],
+            hits,
+        )
 
     def render(self) -> str | None:
         if self.render_mode != "ansi":

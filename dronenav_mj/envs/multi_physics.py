@@ -20,7 +20,6 @@ from typing import Any
 
 import mujoco
 import numpy as np
-from pettingzoo import ParallelEnv
 
 from dronenav_mj import mdp
 from dronenav_mj.envs.multi_core import (
@@ -30,8 +29,8 @@ from dronenav_mj.envs.multi_core import (
     OFF_GRID,
     PILLAR,
     RESET,
+    MultiDroneEnv,
     MultiTask,
-    check_action,
 )
 from dronenav_mj.envs.physics import CONTROL_SUBSTEPS, MAX_TILT_DEG, SETTLE_POSITION, SETTLE_SPEED
 from dronenav_mj.mapf import HOVER
@@ -45,7 +44,7 @@ PARK_DISTANCE = 20.0
 """How far (m) beyond the map's south-west corner a drone that left the scene is parked."""
 
 
-class MultiQuadEnv(ParallelEnv):
+class MultiQuadEnv(MultiDroneEnv):
     """K quadrotors on one map in MuJoCo (agents drone_0, drone_1, ...); see the module docstring."""
 
     metadata = {
@@ -74,7 +73,7 @@ class MultiQuadEnv(ParallelEnv):
         """`task_kwargs`: obs_mode, reward, max_episode_steps, allow_wait, patch_size, nearest."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r} (choose from rgb_array)")
-        self.task = MultiTask(map=map, agents=agents, scen=scen, **task_kwargs)
+        self._setup_agents(MultiTask(map=map, agents=agents, scen=scen, **task_kwargs))
         sc = self.task.scenario
         cfg = SceneConfig(cell_size=cell_size, altitude=altitude)
         self.scene = build_multi_scene(sc.grid, sc.starts, sc.goals, cfg)
@@ -102,10 +101,6 @@ class MultiQuadEnv(ParallelEnv):
         self.render_size = (render_width, render_height)
         self.render_camera = render_camera
         self._renderer: Any = None
-        self.possible_agents = list(self.task.names)
-        self.agents: list[str] = []
-        self.observation_spaces = {a: self.task.observation_space for a in self.possible_agents}
-        self.action_spaces = {a: self.task.action_space for a in self.possible_agents}
         self.np_random = np.random.default_rng()
         k = self.task.k
         self.cells = np.zeros(k, dtype=np.intp)
@@ -114,12 +109,6 @@ class MultiQuadEnv(ParallelEnv):
         self.dist = np.zeros(k, dtype=np.int64)
         self.steps = 0
         self._targets = np.zeros((k, 3))
-
-    def observation_space(self, agent: str) -> Any:
-        return self.observation_spaces[agent]
-
-    def action_space(self, agent: str) -> Any:
-        return self.action_spaces[agent]
 
     # ------------------------------------------------------------ episode
 
@@ -148,30 +137,13 @@ class MultiQuadEnv(ParallelEnv):
         self.present[:] = True
         self.dist = self.task.distance(self.cells, self.goals)
         self.steps = 0
-        self.agents = list(self.possible_agents)
         measured = d.qpos.reshape(-1, 7)[: self.task.k, :3].copy()
         obs = self._observe(self.cells, measured, np.ones(self.task.k, dtype=bool))
-        lk = self.task.lookup
-        infos = {
-            a: {
-                "cell": (int(lk.x[self.cells[i]]), int(lk.y[self.cells[i]])),
-                "goal": (int(lk.x[self.goals[i]]), int(lk.y[self.goals[i]])),
-                "sim_time": 0.0,
-            }
-            for i, a in enumerate(self.possible_agents)
-        }
-        return {a: obs[i] for i, a in enumerate(self.possible_agents)}, infos
+        return self._reset_dicts(obs, self.cells, self.goals, sim_time=0.0)
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
-        if not self.agents:
-            raise RuntimeError("every drone is done: call reset()")
+        act = self._joint_action(actions)
         k, lk, n = self.task.k, self.task.lookup, self.task.grid.size
-        index = {a: i for i, a in enumerate(self.possible_agents)}
-        act = np.zeros(k, dtype=np.intp)
-        for name in self.agents:
-            if name not in actions:
-                raise ValueError(f"no action for {name}")
-            act[index[name]] = check_action(actions[name], self.task.action_space.n)
         flying = self.present.copy()
         hold = np.zeros(k, dtype=bool)
         targets = np.zeros((k, 3))
@@ -216,28 +188,17 @@ class MultiQuadEnv(ParallelEnv):
             flying & ~unstable & ~((code == COLLISION) & np.isin(after, list(self._pillar_flat())))
         )
         obs = self._observe(self.cells, measured, show)
-        out: tuple[dict, dict, dict, dict, dict] = ({}, {}, {}, {}, {})
-        for name in self.agents:
-            i = index[name]
-            c = int(code[i])
-            out[0][name] = obs[i]
-            out[1][name] = float(reward[i])
-            out[2][name] = bool(terminated[i])
-            out[3][name] = bool(truncated[i])
-            out[4][name] = {
-                "is_success": c == GOAL,
-                "collision": c == COLLISION,
-                "off_grid": c == OFF_GRID,
-                "collision_with": flight["crash"][i] or [],
-                "cell": (int(lk.x[after[i]]), int(lk.y[after[i]])),
-                "reward_outcome": float(base[i]),
+        extra = [
+            {
                 "settled": bool(flight["settled"][i]),
                 "unstable": bool(unstable[i]),
                 "sim_time": float(self.data.time),
                 "action_time": flight["ticks"] * self.control_dt,
             }
-        self.agents = [a for a in self.agents if self.present[index[a]]]
-        return out
+            for i in range(k)
+        ]
+        hits = [c or [] for c in flight["crash"]]
+        return self._step_dicts(obs, reward, terminated, truncated, code, after, base, hits, extra)
 
     # ------------------------------------------------------------ physics of one step
 
