@@ -83,6 +83,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map", default=None, help="built-in name, random:N:DENSITY:SEED or a file")
     p.add_argument("--episodes", type=_positive_int, default=None)
     p.add_argument("--seed", type=_seed, default=None)
+    p.add_argument(
+        "--seeds",
+        default=None,
+        metavar="LIST",
+        help="one run per seed (0,3 or 0-9) into OUT/seed-S, trained in lockstep where possible",
+    )
+    p.add_argument(
+        "--group-size",
+        type=_positive_int,
+        default=None,
+        metavar="K",
+        help="with --seeds: runs per lockstep group (default: all)",
+    )
     p.add_argument("--obs", choices=["paper", "relative", "patch"], default=None)
     p.add_argument("--start-goal", choices=["fixed", "random"], default=None)
     p.add_argument("--start", type=_cell, default=None, help="X,Y")
@@ -337,6 +350,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.out is None:
         raise UserError("train needs --out DIR (or --resume DIR)")
     cfg = run_config_from_args(args)
+    if args.seeds is not None:
+        return _train_seeds(args, cfg)
     summary = train_run(
         cfg, args.out, progress=not args.no_progress, checkpoint_every=args.checkpoint_every
     )
@@ -346,6 +361,24 @@ def cmd_train(args: argparse.Namespace) -> int:
         f"last-100 success {summary['final_success_rate']:.2f}, "
         f"collisions {summary['total_collisions']}  -> {args.out}"
     )
+    return 0
+
+
+def _train_seeds(args: argparse.Namespace, cfg: Any) -> int:
+    """`train --seeds`: one run directory per seed, OUT/seed-S."""
+    from dronenav_mj.lockstep import parse_seeds, train_seeds
+
+    if args.seed is not None:
+        raise UserError("give --seed or --seeds, not both")
+    seeds = parse_seeds(args.seeds)
+    summaries = train_seeds(
+        cfg, seeds, args.out, args.group_size or 0, progress=not args.no_progress
+    )
+    for seed, summary in summaries.items():
+        print(
+            f"seed {seed}: {summary['episodes']} episodes, {summary['env_steps']} steps, "
+            f"last-100 success {summary['final_success_rate']:.2f} -> {args.out / f'seed-{seed}'}"
+        )
     return 0
 
 

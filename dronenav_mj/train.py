@@ -202,8 +202,10 @@ def env_from_config(cfg: RunConfig, world: str | None = None, **overrides: Any) 
     return make_env(world, map_spec, **kwargs)
 
 
-def vector_env_from_config(cfg: RunConfig) -> gym.vector.VectorEnv:
-    """cfg.num_envs copies of the run's env as one VectorEnv with SAME_STEP autoreset."""
+def vector_env_from_config(
+    cfg: RunConfig, autoreset_mode: str = "SameStep"
+) -> gym.vector.VectorEnv:
+    """cfg.num_envs copies of the run's env as one VectorEnv (SAME_STEP autoreset by default)."""
     from gymnasium.vector import AutoresetMode
 
     kwargs = {k: v for k, v in cfg.env.items() if cfg.world == "physics" or k in GRID_ENV_KEYS}
@@ -217,7 +219,7 @@ def vector_env_from_config(cfg: RunConfig) -> gym.vector.VectorEnv:
         start=cfg.start,
         goal=cfg.goal,
         exclude_pairs=cfg.exclude_pairs,
-        autoreset_mode=AutoresetMode.SAME_STEP,
+        autoreset_mode=AutoresetMode(autoreset_mode),
         **kwargs,
     )
     if cfg.world == "physics":

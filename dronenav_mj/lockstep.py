@@ -1,0 +1,357 @@
+"""Lockstep training: K grid-world runs of one algorithm in one process, one lane per run.
+
+The lanes' envs are GridNavVectorEnv copies (one vector env per distinct env config, reset by
+this loop so that each lane draws its start/goal pairs from its own run's generator, as
+GridNavEnv does); the learners are batched (agents.batched_dqn, agents.batched_qlearning).
+Lanes that have finished their episode budget leave the learner. Each run writes an ordinary
+run directory (config.json, metrics.csv, agent.pt, summary.json) that `eval` reads.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dronenav_mj.agents.base import EnvSpec, atomic_write_bytes, save_checkpoint
+from dronenav_mj.train import (
+    RunConfig,
+    env_from_config,
+    metrics_csv,
+    prepare_out_dir,
+    training_summary,
+    vector_env_from_config,
+    write_json,
+)
+
+LaneHook = Callable[[int, dict[str, Any], Any], None]
+"""Called as hook(run index, metrics row, the run's agent) after each finished episode."""
+
+DQN_ALGOS = ("dqn", "double-dqn", "dueling-dqn")
+TABULAR_ALGOS = ("qlearning",)
+
+
+def _agent_config(cfg: RunConfig) -> Any:
+    from dronenav_mj.agents.base import config_from_dict
+    from dronenav_mj.agents.registry import REGISTRY
+
+    config_cls, _, preset = REGISTRY[cfg.algo]
+    return config_from_dict(config_cls, {**preset, **cfg.agent}, where=f"{cfg.algo} config")
+
+
+def lockstep_problem(cfg: RunConfig) -> str | None:
+    """Why this run cannot train in a lockstep group (None when it can)."""
+    if cfg.world != "grid":
+        return "lockstep training covers the grid world"
+    if cfg.num_envs != 1:
+        return "lockstep training gives each run one env (num_envs 1)"
+    if cfg.algo in TABULAR_ALGOS:
+        return None
+    if cfg.algo not in DQN_ALGOS:
+        return f"{cfg.algo} has no lockstep learner"
+    from dronenav_mj.agents.batched_dqn import lockstep_problem as dqn_problem
+
+    return dqn_problem(_agent_config(cfg))
+
+
+def group_key(cfg: RunConfig) -> tuple | None:
+    """Runs with equal keys can share a lockstep group (None: this run trains alone)."""
+    if lockstep_problem(cfg) is not None:
+        return None
+    spec = EnvSpec.of_env(env_from_config(cfg))
+    return (cfg.algo, repr(_agent_config(cfg)), spec.obs_dim, spec.n_actions)
+
+
+def make_learner(cfgs: list[RunConfig], specs: list[EnvSpec] | None = None) -> Any:
+    """The batched learner of a group of runs that share algo, agent config and obs size."""
+    cfg = cfgs[0]
+    if specs is None:
+        specs = [EnvSpec.of_env(env_from_config(c)) for c in cfgs]
+    config = _agent_config(cfg)
+    seeds = [c.seed for c in cfgs]
+    if cfg.algo in TABULAR_ALGOS:
+        from dronenav_mj.agents.batched_qlearning import BatchedQLearning
+
+        return BatchedQLearning(specs, config, seeds, algo=cfg.algo)
+    from dronenav_mj.agents.batched_dqn import BatchedDQN
+
+    return BatchedDQN(specs, config, seeds, algo=cfg.algo)
+
+
+class LaneEnvs:
+    """One grid env lane per run: vector envs for runs with equal env configs, reset here."""
+
+    def __init__(self, cfgs: list[RunConfig]) -> None:
+        from dataclasses import replace
+
+        from gymnasium.utils import seeding
+
+        groups: dict[str, list[int]] = {}
+        for i, c in enumerate(cfgs):
+            env_part = {k: v for k, v in c.to_dict().items() if k not in ("algo", "agent", "seed")}
+            env_part.pop("episodes")
+            groups.setdefault(repr(env_part), []).append(i)
+        self.k = len(cfgs)
+        self.parts: list[tuple[np.ndarray, Any]] = []
+        for lanes in groups.values():
+            venv = vector_env_from_config(
+                replace(cfgs[lanes[0]], num_envs=len(lanes)), autoreset_mode="Disabled"
+            )
+            self.parts.append((np.array(lanes), venv))
+        self.rngs = [seeding.np_random(c.seed)[0] for c in cfgs]
+        self.obs = np.zeros(
+            (self.k, self.parts[0][1].single_observation_space.shape[0]), dtype=np.float32
+        )
+
+    def _part_of(self, lanes: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, Any]]:
+        out = []
+        for members, venv in self.parts:
+            local = np.flatnonzero(np.isin(members, lanes))
+            if local.size:
+                out.append((members[local], local, venv))
+        return out
+
+    def reset(self, lanes: np.ndarray, retire: np.ndarray | None = None) -> None:
+        """New episodes for `lanes`, each pair drawn from the lane's generator; `retire` lanes
+        (their runs are over) get the map's own pair, drawing nothing."""
+        lanes = np.asarray(lanes, dtype=np.int64)
+        retired = set() if retire is None else set(int(r) for r in retire)
+        for members, local, venv in self._part_of(lanes):
+            b = venv.num_envs
+            mask = np.zeros(b, dtype=bool)
+            mask[local] = True
+            options: dict[str, Any] = {"reset_mask": mask}
+            task = venv.task
+            if task.start_goal == "random":
+                start = np.zeros((b, 2), dtype=np.int64)
+                goal = np.zeros((b, 2), dtype=np.int64)
+                for lane, i in zip(members, local):
+                    if int(lane) in retired:
+                        s, g = task.grid.start, task.grid.goal
+                    else:
+                        s, g = task.sample_pair(self.rngs[lane], None)
+                    start[i], goal[i] = s, g
+                options.update(start=start, goal=goal)
+            obs, _ = venv.reset(options=options)
+            self.obs[members] = obs[local]
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Step every lane; (next_obs, reward, terminated, truncated, success, collision, off_grid)."""
+        k = self.k
+        reward = np.zeros(k)
+        term = np.zeros(k, dtype=bool)
+        trunc = np.zeros(k, dtype=bool)
+        success = np.zeros(k, dtype=bool)
+        collision = np.zeros(k, dtype=bool)
+        off = np.zeros(k, dtype=bool)
+        nxt = np.empty_like(self.obs)
+        for members, venv in self.parts:
+            o, r, te, tr, info = venv.step(actions[members])
+            nxt[members], reward[members], term[members], trunc[members] = o, r, te, tr
+            success[members] = info["is_success"]
+            collision[members] = info["collision"]
+            off[members] = info["off_grid"]
+        return nxt, reward, term, trunc, success, collision, off
+
+    def close(self) -> None:
+        """Close the vector envs."""
+        for _, venv in self.parts:
+            venv.close()
+
+
+def fit_lockstep(
+    cfgs: list[RunConfig],
+    learner: Any,
+    on_episode: LaneHook | None = None,
+    progress: bool = False,
+) -> tuple[list[list[dict[str, Any]]], list[Any]]:
+    """Train every run of `cfgs` for its episode budget: per run its metrics rows (as `fit`
+    writes them) and its trained agent, an ordinary Agent."""
+    from tqdm import tqdm
+
+    from dronenav_mj.train import _plain
+
+    k = len(cfgs)
+    budget = np.array([c.episodes for c in cfgs])
+    envs = LaneEnvs(cfgs)
+    rows: list[list[dict[str, Any]]] = [[] for _ in range(k)]
+    agents: list[Any] = [None] * k
+    ret = np.zeros(k)
+    length = np.zeros(k, dtype=np.int64)
+    off = np.zeros(k, dtype=np.int64)
+    env_steps = np.zeros(k, dtype=np.int64)
+    active = np.arange(k)
+    bar = tqdm(total=int(budget.sum()), disable=not progress, desc=f"{cfgs[0].algo} x{k}")
+    t0 = time.perf_counter()
+    try:
+        envs.reset(active)
+        actions = np.zeros(k, dtype=np.int64)
+        while active.size:
+            obs = envs.obs[active]
+            actions[active] = learner.act(obs, explore=True)
+            nxt, reward, term, trunc, success, collision, off_grid = envs.step(actions)
+            a = active
+            learner.observe(obs, actions[a], reward[a], nxt[a], term[a], trunc[a])
+            ret[a] += reward[a]
+            length[a] += 1
+            off[a] += off_grid[a]
+            envs.obs[a] = nxt[a]
+            done = term | trunc
+            done_pos = np.flatnonzero(done[a])
+            if not done_pos.size:
+                if done.any():  # only lanes of finished runs: restart them, drawing nothing
+                    envs.reset(np.flatnonzero(done), retire=np.flatnonzero(done))
+                continue
+            stats = learner.end_episode(done_pos)
+            wall = round(time.perf_counter() - t0, 4)
+            finished = []
+            for pos, st in zip(done_pos, stats):
+                i = int(a[pos])
+                env_steps[i] += length[i]
+                row = {
+                    "episode": len(rows[i]) + 1,
+                    "env_steps": int(env_steps[i]),
+                    "return": round(float(ret[i]), 6),
+                    "length": int(length[i]),
+                    "success": int(bool(success[i])),
+                    "collision": int(bool(collision[i])),
+                    "off_grid": int(off[i]),
+                    "epsilon": _plain(st.get("epsilon", np.nan)),
+                    "loss": _plain(st.get("loss", np.nan)),
+                    "wall_s": wall,
+                }
+                for key, value in st.items():
+                    if key not in row:
+                        row[key] = _plain(value)
+                rows[i].append(row)
+                if on_episode is not None:
+                    on_episode(i, row, learner.lane_agent(int(pos)))
+                ret[i], length[i], off[i] = 0.0, 0, 0
+                bar.update(1)
+                if len(rows[i]) >= budget[i]:
+                    finished.append(i)
+            idle = np.setdiff1d(np.flatnonzero(done), a)
+            envs.reset(
+                np.concatenate([a[done_pos], idle]),
+                retire=np.concatenate([np.array(finished, dtype=np.int64), idle]),
+            )
+            if finished:
+                stay = np.flatnonzero(~np.isin(a, finished))
+                for i in finished:
+                    agents[i] = learner.lane_agent(int(np.flatnonzero(a == i)[0]))
+                active = a[stay]
+                if active.size:
+                    learner.keep(stay)
+    finally:
+        bar.close()
+        envs.close()
+    return rows, agents
+
+
+def train_group(
+    cfgs: list[RunConfig],
+    outs: list[str | Path],
+    progress: bool = True,
+    on_episode: LaneHook | None = None,
+) -> list[dict[str, Any]]:
+    """Train runs in lockstep and write each one's run directory, as train_run does."""
+    from dronenav_mj import __version__
+    from dronenav_mj.maps import load_map
+
+    if len(cfgs) != len(outs) or not cfgs:
+        raise ValueError("train_group needs one output directory per run")
+    keys = set()
+    for c in cfgs:
+        c.validate()
+        problem = lockstep_problem(c)
+        if problem:
+            raise ValueError(f"seed {c.seed}: {problem}")
+        keys.add(group_key(c))
+    if len(keys) != 1:
+        raise ValueError("runs of a lockstep group must share algo, agent config and obs size")
+    learner = make_learner(cfgs)
+    tmps = [prepare_out_dir(o) for o in outs]
+    try:
+        for c, tmp, agent_config in zip(cfgs, tmps, [learner.config] * len(cfgs)):
+            config = c.to_dict()
+            config["agent_config"] = asdict(agent_config)
+            config["map_text"] = load_map(c.map, c.start, c.goal).to_text()
+            config["version"] = __version__
+            write_json(tmp / "config.json", config)
+        t0 = time.perf_counter()
+        rows, agents = fit_lockstep(cfgs, learner, on_episode, progress)
+        wall = time.perf_counter() - t0
+        summaries = []
+        for i, tmp in enumerate(tmps):
+            atomic_write_bytes(tmp / "metrics.csv", metrics_csv(rows[i]).encode())
+            save_checkpoint(tmp / "agent.pt", agents[i].state_dict())
+            summary = training_summary(rows[i], rows[i][-1]["wall_s"] if rows[i] else wall)
+            summary["group_wall_s"] = round(wall, 3)
+            summary["group_size"] = len(cfgs)
+            write_json(tmp / "summary.json", summary)
+            summaries.append(summary)
+        for tmp, out in zip(tmps, outs):
+            out = Path(out)
+            if out.is_dir():
+                out.rmdir()
+            os.replace(tmp, out)
+    except BaseException:
+        for tmp in tmps:
+            shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return summaries
+
+
+def parse_seeds(text: str) -> list[int]:
+    """Seeds from a comma list and/or ranges: "0,3", "0-9", "0-2,7" (ValueError naming the bad part)."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        lo, dash, hi = part.partition("-")
+        try:
+            first, last = (int(lo), int(hi)) if dash else (int(part), int(part))
+        except ValueError:
+            raise ValueError(f"--seeds {text!r}: {part!r} is not a seed or a range A-B") from None
+        if first < 0 or last < first:
+            raise ValueError(f"--seeds {text!r}: {part!r} is not a non-negative range A-B")
+        seeds.extend(range(first, last + 1))
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"--seeds {text!r}: a seed is named twice")
+    return seeds
+
+
+def train_seeds(
+    cfg: RunConfig,
+    seeds: list[int],
+    out: str | Path,
+    group_size: int = 0,
+    progress: bool = True,
+) -> dict[int, dict[str, Any]]:
+    """One run per seed into out/seed-S; lockstep groups of `group_size` (0: all) where the
+    algorithm allows, else one ordinary run after another. Returns the summaries by seed."""
+    from dataclasses import replace
+
+    from dronenav_mj.train import train_run
+
+    out = Path(out)
+    cfgs = [replace(cfg, seed=s) for s in seeds]
+    outs = [out / f"seed-{s}" for s in seeds]
+    for o in outs:
+        if o.exists() and (not o.is_dir() or any(o.iterdir())):
+            raise ValueError(f"{o}: run directory already exists and is not empty")
+    cfg.validate()
+    if lockstep_problem(cfg) is not None:
+        return {c.seed: train_run(c, o, progress=progress) for c, o in zip(cfgs, outs)}
+    size = group_size or len(cfgs)
+    summaries: dict[int, dict[str, Any]] = {}
+    for i in range(0, len(cfgs), size):
+        chunk = slice(i, i + size)
+        for c, s in zip(cfgs[chunk], train_group(cfgs[chunk], outs[chunk], progress)):
+            summaries[c.seed] = s
+    return summaries
