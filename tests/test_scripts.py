@@ -17,6 +17,19 @@ CASES = {
     "bench_scale.py": ["--seconds", "0.05", "--sections", "vector_grid", "batched_physics"],
     "soak.py": ["--actions", "20"],
     "robustness.py": ["--only", "nominal", "--episodes", "1"],
+    "bench_mapf.py": ["--tiny", "3", "--agents", "2", "--scenarios", "1", "--maps", "open10"],
+    "multi_agreement.py": [
+        "--maps",
+        "physics5",
+        "--agents",
+        "2",
+        "--scenarios",
+        "1",
+        "--sequences",
+        "1",
+        "--steps",
+        "5",
+    ],
 }
 
 
