@@ -515,12 +515,20 @@ def cmd_maps(args: argparse.Namespace) -> int:
     if args.json:
         print(
             json.dumps(
-                {k: info[k] for k in ("size", "obstacles", "start", "goal", "optimal_length")}
+                {
+                    k: info[k]
+                    for k in (
+                        *("size", "obstacles", "start", "goal", "movers"),
+                        *("optimal_length", "optimal_path"),
+                    )
+                }
             )
         )
         return 0
-    print(grid.to_text(), end="")
+    print(grid.drawing(), end="")
     print(f"size {grid.size}x{grid.size}, {len(grid.obstacles)} obstacles")
+    if grid.movers:
+        print(f"{len(grid.movers)} movers (digit: cell at step 0, o: route), period {grid.period}")
     print(f"start {grid.start}, goal {grid.goal}, A* optimal length {info['optimal_length']}")
     return 0
 

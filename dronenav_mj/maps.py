@@ -3,19 +3,29 @@
 from __future__ import annotations
 
 import heapq
+import math
 from collections import deque
 from collections.abc import Iterable
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 Cell = tuple[int, int]
+Route = tuple[Cell, ...]
+"""A mover's cyclic route: it is in cell `t mod len(route)` at step t."""
 
 MAX_SIZE = 512
 """Largest accepted N: a bigger map is almost certainly a typo, and would not fit a physics scene."""
 
 NEIGHBOURS: tuple[Cell, ...] = ((0, 1), (0, -1), (-1, 0), (1, 0))
+HOVER = 4
+"""The optional hover action (`allow_wait=True`): the last action id, the drone holds its cell."""
+MOVER_PREFIX = "mover"
+MOVER_LINE = "mover:"
+MOVER_SYMBOLS = "0123456789abcdefghijklmnopqrstuvwxyz"
+TEXT_ROUTE = "o"
 
 TEXT_FREE, TEXT_OBSTACLE, TEXT_START, TEXT_GOAL = ".", "#", "S", "G"
 AGENT_PREFIX = "agent:"
@@ -26,7 +36,7 @@ MOVINGAI_BLOCKED = frozenset("@OTW")
 
 @dataclass(frozen=True)
 class GridMap:
-    """An N×N map: obstacle cells, a start and a goal; validated on construction."""
+    """An N×N map: obstacle cells, a start, a goal and moving obstacles; validated on construction."""
 
     size: int
     obstacles: frozenset[Cell]
@@ -35,6 +45,8 @@ class GridMap:
     name: str = field(default="", compare=False)
     agents: tuple[tuple[Cell, Cell], ...] = ()
     """The (start, goal) of each drone named by `agent:` lines; empty for a one-drone map."""
+    movers: tuple[Route, ...] = ()
+    """Routes of the moving obstacles (empty: a static map)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, (int, np.integer)):
@@ -51,6 +63,16 @@ class GridMap:
         for cell in obstacles:
             if not self.in_bounds(cell):
                 raise ValueError(f"obstacle {cell} lies outside the {self.size}x{self.size} grid")
+        movers = tuple(
+            tuple(_as_cell(c, f"mover {i} cell") for c in route)
+            for i, route in enumerate(self.movers)
+        )
+        object.__setattr__(self, "movers", movers)
+        for i, route in enumerate(movers):
+            try:
+                check_route(self.size, obstacles, self.start, route)
+            except ValueError as exc:
+                raise ValueError(f"mover {i}: {exc}") from None
         self.check_pair(self.start, self.goal)
         agents = tuple(
             (_as_cell(s, "agent start"), _as_cell(g, "agent goal")) for s, g in self.agents
@@ -87,6 +109,41 @@ class GridMap:
             raise ValueError(f"start and goal are the same cell {start}")
         if bfs_path(self, start, goal) is None:
             raise ValueError(f"goal {goal} is not reachable from start {start}")
+        if self.movers:
+            hit = self.movers_at(0)
+            if start in hit:
+                raise ValueError(f"start {start} holds mover {hit.index(start)} at step 0")
+            if astar_path(self, start, goal) is None:
+                raise ValueError(f"goal {goal} is not reachable from start {start} past the movers")
+
+    # ------------------------------------------------------------ movers in time
+
+    @cached_property
+    def period(self) -> int:
+        """L: the least common multiple of the route lengths (1 without movers)."""
+        return math.lcm(*(len(r) for r in self.movers)) if self.movers else 1
+
+    @cached_property
+    def _schedule(self) -> tuple[tuple[Cell, ...], ...]:
+        return tuple(tuple(r[t % len(r)] for r in self.movers) for t in range(self.period))
+
+    def movers_at(self, t: int) -> tuple[Cell, ...]:
+        """Every mover's cell at step t (an empty tuple without movers)."""
+        return self._schedule[t % self.period]
+
+    def mover_hit(self, cell: Cell, nxt: Cell, t: int) -> int | None:
+        """The first mover that a drone going from `cell` (step t) to `nxt` (step t+1) hits, or None.
+
+        A hit is a vertex collision (the mover's cell at t+1 is `nxt`) or a swap (the mover goes
+        from `nxt` to `cell`), checked for every mover; the movers and the drone move at once.
+        """
+        if not self.movers:
+            return None
+        now, then = self.movers_at(t), self.movers_at(t + 1)
+        for i, (a, b) in enumerate(zip(now, then)):
+            if b == nxt or (a == nxt and b == cell and nxt != cell):
+                return i
+        return None
 
     def with_start_goal(self, start: Cell | None = None, goal: Cell | None = None) -> GridMap:
         """A copy with another start and/or goal (validated)."""
@@ -97,6 +154,7 @@ class GridMap:
             self.goal if goal is None else goal,
             self.name,
             self.agents,
+            self.movers,
         )
 
     def occupancy(self) -> np.ndarray:
@@ -151,17 +209,37 @@ class GridMap:
                     row.append(TEXT_FREE)
             rows.append("".join(row))
         rows += [f"{AGENT_PREFIX} {s[0]},{s[1]} {g[0]},{g[1]}" for s, g in self.agents]
+        rows += [route_line(r) for r in self.movers]
         return "\n".join(rows) + "\n"
 
+    def drawing(self) -> str:
+        """to_text() with every mover drawn: its index at its step-0 cell, `o` on the rest of its route."""
+        if not self.movers:
+            return self.to_text()
+        rows = [list(r) for r in self.to_text().split("\n")[: self.size]]
+        for i, route in enumerate(self.movers):
+            for k, (x, y) in enumerate(route):
+                ch = rows[self.size - 1 - y][x]
+                if k == 0:
+                    rows[self.size - 1 - y][x] = MOVER_SYMBOLS[i % len(MOVER_SYMBOLS)]
+                elif ch == TEXT_FREE:
+                    rows[self.size - 1 - y][x] = TEXT_ROUTE
+        lines = ["".join(r) for r in rows] + [route_line(r) for r in self.movers]
+        return "\n".join(lines) + "\n"
+
     def to_dict(self) -> dict:
-        """JSON-ready description (size, obstacles, start, goal, optimal_length)."""
+        """JSON-ready description (size, obstacles, start, goal, movers, optimal length and path)."""
+        path = astar_path(self)
+        assert path is not None  # validated on construction
         return {
             "name": self.name,
             "size": self.size,
             "obstacles": sorted([list(c) for c in self.obstacles]),
             "start": list(self.start),
             "goal": list(self.goal),
-            "optimal_length": optimal_length(self),
+            "movers": [[list(c) for c in r] for r in self.movers],
+            "optimal_length": len(path) - 1,
+            "optimal_path": [list(c) for c in path],
         }
 
 
@@ -176,15 +254,60 @@ def _as_cell(value: object, label: str) -> Cell:
     return int(x), int(y)
 
 
+def check_route(size: int, obstacles: frozenset[Cell], start: Cell, route: Route) -> None:
+    """ValueError unless a route is non-empty, on the grid, free, stepwise (cyclically) and off start."""
+    if not route:
+        raise ValueError("a mover needs at least one cell")
+    for cell in route:
+        if not (0 <= cell[0] < size and 0 <= cell[1] < size):
+            raise ValueError(f"unknown cell {cell}: outside the {size}x{size} grid")
+        if cell in obstacles:
+            raise ValueError(f"route passes through the pillar at {cell}")
+    for i, (a, b) in enumerate(zip(route, route[1:] + route[:1])):
+        if abs(a[0] - b[0]) + abs(a[1] - b[1]) > 1:
+            where = "back to its first cell" if i == len(route) - 1 else "to"
+            raise ValueError(f"route jumps more than one cell, from {a} {where} {b}")
+    if route[0] == start:
+        raise ValueError(f"route is on the start cell {start} at step 0")
+
+
+def route_line(route: Route) -> str:
+    """The text format's line of a mover: `mover: x0,y0 x1,y1 ...`."""
+    return "mover: " + " ".join(f"{x},{y}" for x, y in route)
+
+
+def pillar_name(cell: Cell) -> str:
+    """Name of the pillar standing on an obstacle cell (its `info["collision_with"]` and geom)."""
+    return f"pillar_{cell[0]}_{cell[1]}"
+
+
+def mover_name(index: int) -> str:
+    """The name of mover `index` (its `info["collision_with"]` and its MuJoCo geom)."""
+    return f"{MOVER_PREFIX}{index}"
+
+
 # ---------------------------------------------------------------- shortest paths
 
 
 def astar_path(
-    grid: GridMap, start: Cell | None = None, goal: Cell | None = None
+    grid: GridMap,
+    start: Cell | None = None,
+    goal: Cell | None = None,
+    *,
+    phase: int = 0,
+    allow_wait: bool = False,
 ) -> list[Cell] | None:
-    """A* on the 4-connected grid (Manhattan heuristic): the cells from start to goal, or None."""
+    """Shortest path from start to goal (at step `phase`) as a list of cells, or None.
+
+    Without movers: A* on the 4-connected grid (Manhattan heuristic). With movers: A* over
+    (cell, t mod L), every action one step; a drone holds its cell only by a move off the grid
+    at an edge (a repeated cell in the path), or by hovering when `allow_wait`; a move that
+    meets a mover (vertex or swap, `GridMap.mover_hit`) is never taken.
+    """
     start = grid.start if start is None else start
     goal = grid.goal if goal is None else goal
+    if grid.movers:
+        return _timed_astar(grid, start, goal, phase % grid.period, allow_wait)
     gx, gy = goal
 
     def h(c: Cell) -> int:
@@ -208,10 +331,53 @@ def astar_path(
     return None
 
 
+def _timed_astar(
+    grid: GridMap, start: Cell, goal: Cell, phase: int, allow_wait: bool
+) -> list[Cell] | None:
+    """A* over (cell, phase) states; see astar_path."""
+    n, period = grid.size, grid.period
+    gx, gy = goal
+    root = (start, phase)
+    g_cost = {root: 0}
+    parent: dict[tuple[Cell, int], tuple[Cell, int]] = {}
+    heap = [(abs(start[0] - gx) + abs(start[1] - gy), 0, start, phase)]
+    while heap:
+        _, g, cell, p = heapq.heappop(heap)
+        if cell == goal:
+            path = [(cell, p)]
+            while path[-1] != root:
+                path.append(parent[path[-1]])
+            return [c for c, _ in reversed(path)]
+        if g > g_cost[(cell, p)]:
+            continue
+        x, y = cell
+        q = (p + 1) % period
+        seen: set[Cell] = set()
+        for dx, dy in NEIGHBOURS:
+            nxt = (x + dx, y + dy)
+            if not (0 <= nxt[0] < n and 0 <= nxt[1] < n):
+                nxt = cell
+            elif nxt in grid.obstacles:
+                continue
+            seen.add(nxt)
+        if allow_wait:
+            seen.add(cell)
+        for nxt in sorted(seen):
+            if grid.mover_hit(cell, nxt, p) is not None:
+                continue
+            state, ng = (nxt, q), g + 1
+            if ng < g_cost.get(state, 1 << 30):
+                g_cost[state] = ng
+                parent[state] = (cell, p)
+                h = abs(nxt[0] - gx) + abs(nxt[1] - gy)
+                heapq.heappush(heap, (ng + h, ng, nxt, q))
+    return None
+
+
 def bfs_path(
     grid: GridMap, start: Cell | None = None, goal: Cell | None = None
 ) -> list[Cell] | None:
-    """Breadth-first shortest path on the 4-connected grid, or None when unreachable."""
+    """Breadth-first shortest path on the 4-connected grid ignoring movers, or None."""
     start = grid.start if start is None else start
     goal = grid.goal if goal is None else goal
     return _bfs(grid.size, grid.obstacles, start, goal)
@@ -243,19 +409,43 @@ def _unwind(parent: dict[Cell, Cell], start: Cell, goal: Cell) -> list[Cell]:
     return path
 
 
-def optimal_length(grid: GridMap, start: Cell | None = None, goal: Cell | None = None) -> int:
-    """Number of moves on the A* shortest path (ValueError when unreachable)."""
-    path = astar_path(grid, start, goal)
+def optimal_length(
+    grid: GridMap,
+    start: Cell | None = None,
+    goal: Cell | None = None,
+    *,
+    phase: int = 0,
+    allow_wait: bool = False,
+) -> int:
+    """Number of actions on the oracle's shortest path (ValueError when unreachable)."""
+    path = astar_path(grid, start, goal, phase=phase, allow_wait=allow_wait)
     if path is None:
         raise ValueError(f"goal {goal or grid.goal} is not reachable from {start or grid.start}")
     return len(path) - 1
 
 
-def path_actions(path: list[Cell]) -> list[int]:
-    """The action indices (0 up, 1 down, 2 left, 3 right) that fly a cell path."""
+def path_actions(path: list[Cell], size: int | None = None, allow_wait: bool = False) -> list[int]:
+    """The action indices (0 up, 1 down, 2 left, 3 right, 4 hover) that fly a cell path.
+
+    A repeated cell (a hold) is the hover action when `allow_wait`, else the first move that
+    leaves an N = `size` grid from that cell (ValueError when the cell is not at an edge).
+    """
     actions = []
     for (x0, y0), (x1, y1) in zip(path, path[1:]):
-        actions.append(NEIGHBOURS.index((x1 - x0, y1 - y0)))
+        if (x0, y0) != (x1, y1):
+            actions.append(NEIGHBOURS.index((x1 - x0, y1 - y0)))
+            continue
+        if allow_wait:
+            actions.append(HOVER)
+            continue
+        off = [
+            a
+            for a, (dx, dy) in enumerate(NEIGHBOURS)
+            if size is not None and not (0 <= x0 + dx < size and 0 <= y0 + dy < size)
+        ]
+        if not off:
+            raise ValueError(f"the path holds cell {(x0, y0)}, which is not at an edge")
+        actions.append(off[0])
     return actions
 
 
@@ -272,15 +462,29 @@ def dead_ends(grid: GridMap) -> list[Cell]:
 
 
 def parse_text(text: str, source: str = "<text>", name: str = "") -> GridMap:
-    """Parse the ASCII format (`.` free, `#` obstacle, `S`, `G`, then `agent:` lines; north first)."""
+    """Parse the ASCII format (`.` free, `#` obstacle, `S`, `G`; first line is the north row).
+
+    Lines after the grid: `agent: sx,sy gx,gy` adds a drone (the multi-drone world) and
+    `mover: x0,y0 x1,y1 ...` a moving obstacle (see check_route).
+    """
     lines = [ln.rstrip("\r") for ln in text.split("\n")]
-    while lines and (lines[-1].startswith(AGENT_PREFIX) or not lines[-1].strip()):
+    first_extra = next(
+        (i for i, ln in enumerate(lines) if ln.strip().startswith((AGENT_PREFIX, MOVER_LINE))),
+        len(lines),
+    )
+    extra = [(i, ln.strip()) for i, ln in enumerate(lines[first_extra:], first_extra + 1)]
+    extra = [(i, ln) for i, ln in extra if ln]
+    lines = lines[:first_extra]
+    while lines and not lines[-1].strip():
         lines.pop()
-    agent_lines = [
-        (i, line.strip())
-        for i, line in enumerate(text.split("\n")[len(lines) :], len(lines) + 1)
-        if line.strip()
-    ]
+    for i, line in extra:
+        if not line.startswith((AGENT_PREFIX, MOVER_LINE)):
+            raise ValueError(
+                f"{source}:{i}: expected an 'agent: ...' or 'mover: x0,y0 x1,y1 ...' line, "
+                f"got {line!r}"
+            )
+    agent_lines = [(i, line) for i, line in extra if line.startswith(AGENT_PREFIX)]
+    mover_lines = [(i, line) for i, line in extra if line.startswith(MOVER_LINE)]
     agents = [_parse_agent(line, f"{source}:{i}") for i, line in agent_lines]
     if not lines:
         raise ValueError(f"{source}: empty map")
@@ -315,13 +519,16 @@ def parse_text(text: str, source: str = "<text>", name: str = "") -> GridMap:
     else:
         start = _single(starts, "S", source)
         goal = _single(goals, "G", source)
-    grid = _build(n, obstacles, start, goal, where, name)
+    movers = _parse_movers(mover_lines, n, frozenset(obstacles), start, source)
+    grid = _build(n, obstacles, start, goal, where, name, movers)
     for i, (s, g) in enumerate(agents):
         try:
             grid.check_agent(s, g, agents[:i])
         except ValueError as exc:
             raise ValueError(f"{source}:{agent_lines[i][0]}: {exc}") from None
-    return GridMap(n, grid.obstacles, start, goal, name, tuple(agents))
+    if not agents:
+        return grid
+    return GridMap(n, grid.obstacles, start, goal, name, tuple(agents), movers)
 
 
 def _parse_agent(line: str, where: str) -> tuple[Cell, Cell]:
@@ -333,6 +540,27 @@ def _parse_agent(line: str, where: str) -> tuple[Cell, Cell]:
         return _as_cell(start, "start"), _as_cell(goal, "goal")
     except ValueError:
         raise ValueError(f"{where}: expected 'agent: sx,sy gx,gy', got {line!r}") from None
+
+
+def _parse_movers(
+    lines: list[tuple[int, str]], n: int, obstacles: frozenset[Cell], start: Cell, source: str
+) -> tuple[Route, ...]:
+    """Routes of the (line number, `mover:` line) pairs, validated with errors naming the line."""
+    routes = []
+    for i, text in lines:
+        where = f"{source}:{i}"
+        route = []
+        for token in text[len(MOVER_LINE) :].split():
+            parts = token.split(",")
+            if len(parts) != 2 or not all(p.strip().lstrip("-").isdigit() for p in parts):
+                raise ValueError(f"{where}: unknown cell {token!r} (expected X,Y)")
+            route.append((int(parts[0]), int(parts[1])))
+        try:
+            check_route(n, obstacles, start, tuple(route))
+        except ValueError as exc:
+            raise ValueError(f"{where}: mover {len(routes)}: {exc}") from None
+        routes.append(tuple(route))
+    return tuple(routes)
 
 
 def parse_movingai(
@@ -393,10 +621,16 @@ def _single(found: list[tuple[Cell, int, int]], ch: str, source: str) -> Cell:
 
 
 def _build(
-    n: int, obstacles: set[Cell], start: Cell, goal: Cell, source: str, name: str
+    n: int,
+    obstacles: set[Cell],
+    start: Cell,
+    goal: Cell,
+    source: str,
+    name: str,
+    movers: tuple[Route, ...] = (),
 ) -> GridMap:
     try:
-        return GridMap(n, frozenset(obstacles), start, goal, name)
+        return GridMap(n, frozenset(obstacles), start, goal, name, movers=movers)
     except ValueError as exc:
         raise ValueError(f"{source}: {exc}") from None
 
@@ -430,7 +664,10 @@ BUILTIN_DESCRIPTIONS = {
     "open10": "10x10 without obstacles, start (0,0), goal (9,9)",
     "physics5": "5x5, 4 pillars, start (0,0), goal (4,4): small enough to train in physics",
     "random:N:DENSITY:SEED": "N x N with about DENSITY of the cells blocked, solvable, seeded",
+    "random:N:DENSITY:SEED:MOVERS": "the same pillars plus MOVERS patrolling movers, solvable",
 }
+MAX_RANDOM_LEG = 3
+"""A random mover patrols a walk of 1..MAX_RANDOM_LEG steps and back (routes of 2, 4 or 6 cells)."""
 
 
 def builtin_names() -> list[str]:
@@ -438,8 +675,13 @@ def builtin_names() -> list[str]:
     return list(BUILTIN_DESCRIPTIONS)
 
 
-def random_map(n: int, density: float, seed: int, max_tries: int = 1000) -> GridMap:
-    """A solvable N×N map with about `density` of the cells blocked, start (0,0), goal (N-1,N-1)."""
+def random_map(
+    n: int, density: float, seed: int, max_tries: int = 1000, movers: int = 0
+) -> GridMap:
+    """A solvable N×N map with about `density` of the cells blocked, start (0,0), goal (N-1,N-1).
+
+    `movers` adds that many patrolling movers (random_movers) to the same pillars.
+    """
     if not 0.0 <= density < 0.9:
         raise ValueError(f"random map density must be in [0, 0.9), got {density}")
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= n <= MAX_SIZE:
@@ -453,8 +695,51 @@ def random_map(n: int, density: float, seed: int, max_tries: int = 1000) -> Grid
         idx = rng.choice(len(cells), size=count, replace=False)
         obstacles = frozenset(cells[i] for i in idx)
         if _bfs(n, obstacles, start, goal) is not None:
-            return GridMap(n, obstacles, start, goal, f"random:{n}:{density:g}:{seed}")
+            grid = GridMap(n, obstacles, start, goal, f"random:{n}:{density:g}:{seed}")
+            return random_movers(grid, movers, seed, max_tries) if movers else grid
     raise ValueError(f"no solvable {n}x{n} map with density {density} in {max_tries} tries")
+
+
+def random_movers(grid: GridMap, count: int, seed: int, max_tries: int = 1000) -> GridMap:
+    """`grid` plus `count` movers, each patrolling a random walk and back, solvable, seeded.
+
+    A route is a self-avoiding walk w0..wk (k uniform in 1..MAX_RANDOM_LEG, shorter when it
+    is boxed in) over free cells other than start and goal, followed back: w0..wk, wk-1..w1. Maps are drawn until the oracle solves one.
+    """
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 0:
+        raise ValueError(f"mover count must be a non-negative integer, got {count!r}")
+    rng = np.random.default_rng([seed, 1])
+    cells = [c for c in grid.free_cells() if c not in (grid.start, grid.goal)]
+    free = set(cells)
+    if count and not cells:
+        raise ValueError("no free cell for a mover")
+    for _ in range(max_tries):
+        routes = []
+        for _ in range(count):
+            walk = [cells[int(rng.integers(len(cells)))]]
+            for _ in range(int(rng.integers(1, MAX_RANDOM_LEG + 1))):
+                x, y = walk[-1]
+                options = [
+                    (x + dx, y + dy)
+                    for dx, dy in NEIGHBOURS
+                    if (x + dx, y + dy) in free and (x + dx, y + dy) not in walk
+                ]
+                if not options:
+                    break
+                walk.append(options[int(rng.integers(len(options)))])
+            routes.append(tuple(walk + walk[-2:0:-1]))
+        try:
+            return GridMap(
+                grid.size,
+                grid.obstacles,
+                grid.start,
+                grid.goal,
+                f"{grid.name}:{count}",
+                movers=tuple(routes),
+            )
+        except ValueError:
+            continue
+    raise ValueError(f"no solvable placement of {count} movers in {max_tries} tries")
 
 
 def load_map(
@@ -484,14 +769,18 @@ def load_map(
 
 def _random_from_spec(spec: str) -> GridMap:
     parts = spec.split(":")
-    if len(parts) != 4:
-        raise ValueError(f"random map spec must be random:N:DENSITY:SEED, got {spec!r}")
+    usage = f"random map spec must be random:N:DENSITY:SEED[:MOVERS], got {spec!r}"
+    if len(parts) not in (4, 5):
+        raise ValueError(usage)
     try:
         n, density, seed = int(parts[1]), float(parts[2]), int(parts[3])
+        movers = int(parts[4]) if len(parts) == 5 else 0
     except ValueError:
-        raise ValueError(f"random map spec must be random:N:DENSITY:SEED, got {spec!r}") from None
+        raise ValueError(usage) from None
+    if movers < 0:
+        raise ValueError(usage)
     try:
-        return random_map(n, density, seed)
+        return random_map(n, density, seed, movers=movers)
     except ValueError as exc:
         raise ValueError(f"{spec}: {exc}") from None
 

@@ -10,12 +10,14 @@ from pathlib import Path
 import numpy as np
 from gymnasium import spaces
 
-from dronenav_mj.maps import NEIGHBOURS, Cell, GridMap, _as_cell
+from dronenav_mj.maps import HOVER, NEIGHBOURS, Cell, GridMap, _as_cell, mover_name, pillar_name
 
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
-ACTION_NAMES = ("up", "down", "left", "right")
+ACTION_NAMES = ("up", "down", "left", "right", "hover")
 MOVES: tuple[Cell, ...] = NEIGHBOURS
-"""Cell offset (dx, dy) of each action, indexed by action."""
+"""Cell offset (dx, dy) of each move action, indexed by action (HOVER = 4 stays put)."""
+PERPENDICULAR: tuple[tuple[int, int], ...] = ((LEFT, RIGHT), (LEFT, RIGHT), (UP, DOWN), (UP, DOWN))
+"""The two moves a slip can turn each move into."""
 
 GOAL, COLLISION, OFF_GRID, MOVE = "goal", "collision", "off_grid", "move"
 OUTCOMES = (GOAL, COLLISION, OFF_GRID, MOVE)
@@ -26,20 +28,44 @@ OBS_MODES = ("paper", "relative", "patch")
 DEFAULT_PATCH = 5
 
 
-def action_space() -> spaces.Discrete:
-    """Discrete(4): 0 up (+y), 1 down (-y), 2 left (-x), 3 right (+x)."""
-    return spaces.Discrete(4)
+def n_actions(allow_wait: bool = False) -> int:
+    """4 moves, plus the hover action (id 4) when `allow_wait`."""
+    return 5 if allow_wait else 4
 
 
-def check_action(action: object) -> int:
-    """The action as an int in 0..3, or ValueError naming the bad value."""
+def action_space(allow_wait: bool = False) -> spaces.Discrete:
+    """Discrete(4): 0 up (+y), 1 down (-y), 2 left (-x), 3 right (+x); Discrete(5) adds 4 hover."""
+    return spaces.Discrete(n_actions(allow_wait))
+
+
+def check_action(action: object, count: int = 4) -> int:
+    """The action as an int in 0..count-1, or ValueError naming the bad value."""
     try:
         a = int(action)  # type: ignore[arg-type]
     except (TypeError, ValueError):
-        raise ValueError(f"action must be an integer in 0..3, got {action!r}") from None
-    if a != action or not 0 <= a <= 3:
-        raise ValueError(f"action must be an integer in 0..3, got {action!r}")
+        raise ValueError(f"action must be an integer in 0..{count - 1}, got {action!r}") from None
+    if a != action or not 0 <= a < count:
+        raise ValueError(f"action must be an integer in 0..{count - 1}, got {action!r}")
     return a
+
+
+def check_slip(slip: object) -> float:
+    """The slip probability as a float in [0, 1], or ValueError naming the bad value."""
+    if isinstance(slip, bool) or not isinstance(slip, (int, float)) or not 0.0 <= slip <= 1.0:
+        raise ValueError(f"slip must be a probability in [0, 1], got {slip!r}")
+    return float(slip)
+
+
+def slip_action(action: int, u: float, slip: float) -> tuple[int, bool]:
+    """The executed move and whether it slipped, for a uniform draw u in [0, 1).
+
+    FrozenLake's convention with a probability: when u < slip the move becomes one of its two
+    perpendicular moves, the first when u < slip/2 (so each with probability slip/2). The hover
+    action never slips.
+    """
+    if action == HOVER or u >= slip:
+        return action, False
+    return PERPENDICULAR[action][int(u >= 0.5 * slip)], True
 
 
 # ---------------------------------------------------------------- rewards
@@ -97,20 +123,48 @@ def manhattan(a: Cell, b: Cell) -> int:
 
 
 def grid_transition(grid: GridMap, cell: Cell, action: int, goal: Cell) -> tuple[str, Cell]:
-    """The discrete world's outcome of an action and the cell it leads to."""
-    dx, dy = MOVES[action]
-    nxt = (cell[0] + dx, cell[1] + dy)
-    if not (0 <= nxt[0] < grid.size and 0 <= nxt[1] < grid.size):
-        return OFF_GRID, cell
-    if nxt in grid.obstacles:
-        return COLLISION, nxt
+    """The discrete world's outcome of an action at step 0 and the cell it leads to."""
+    outcome, nxt, _ = transition(grid, cell, action, goal, 0)
+    return outcome, nxt
+
+
+def transition(
+    grid: GridMap, cell: Cell, action: int, goal: Cell, t: int
+) -> tuple[str, Cell, str | None]:
+    """Outcome, cell led to and name of what was hit, of an action taken at step t.
+
+    The movers move at the same time as the drone (step t to t+1): a collision when the
+    drone's new cell is a mover's new cell or when they swap cells (`GridMap.mover_hit`),
+    checked before the goal. An off-grid move, or hovering, keeps the cell.
+    """
+    if action == HOVER:
+        nxt, off = cell, False
+    else:
+        dx, dy = MOVES[action]
+        nxt = (cell[0] + dx, cell[1] + dy)
+        off = not (0 <= nxt[0] < grid.size and 0 <= nxt[1] < grid.size)
+        if off:
+            nxt = cell
+        elif nxt in grid.obstacles:
+            return COLLISION, nxt, pillar_name(nxt)
+    if grid.movers:
+        hit = grid.mover_hit(cell, nxt, t)
+        if hit is not None:
+            return COLLISION, nxt, mover_name(hit)
+    if off:
+        return OFF_GRID, cell, None
     if nxt == goal:
-        return GOAL, nxt
-    return MOVE, nxt
+        return GOAL, nxt, None
+    return MOVE, nxt, None
 
 
 def step_reward_and_info(
-    cfg: RewardConfig, outcome: str, cell_before: Cell, cell_after: Cell, goal: Cell
+    cfg: RewardConfig,
+    outcome: str,
+    cell_before: Cell,
+    cell_after: Cell,
+    goal: Cell,
+    slipped: bool = False,
 ) -> tuple[float, bool, dict]:
     """Reward, terminated flag and the shared `info` of one step, given its outcome."""
     d_before = manhattan(cell_before, goal)
@@ -126,6 +180,7 @@ def step_reward_and_info(
         "distance": d_after,
         "reward_outcome": base,
         "reward_shaping": shaping,
+        "slipped": slipped,
     }
     return base + shaping, outcome in (GOAL, COLLISION), info
 
@@ -146,46 +201,74 @@ def check_obs_mode(mode: str, patch_size: int = DEFAULT_PATCH) -> None:
         raise ValueError(f"patch_size must be an odd integer ≥ 3, got {patch_size!r}")
 
 
-def obs_size(mode: str, patch_size: int = DEFAULT_PATCH) -> int:
-    """Length of the observation vector of a mode."""
+def obs_size(mode: str, patch_size: int = DEFAULT_PATCH, movers: bool = False) -> int:
+    """Length of the observation vector of a mode (a mover map adds the phase, and in `patch` mode a mover channel)."""
     check_obs_mode(mode, patch_size)
-    return {"paper": 4, "relative": 8, "patch": 8 + patch_size * patch_size}[mode]
+    size = {"paper": 4, "relative": 8, "patch": 8 + patch_size * patch_size}[mode]
+    if movers:
+        size += 1 + (patch_size * patch_size if mode == "patch" else 0)
+    return size
 
 
-def observation_space(mode: str, patch_size: int = DEFAULT_PATCH) -> spaces.Box:
+def observation_space(
+    mode: str, patch_size: int = DEFAULT_PATCH, movers: bool = False
+) -> spaces.Box:
     """Box(-1, 1, (obs_size,), float32)."""
-    return spaces.Box(-1.0, 1.0, (obs_size(mode, patch_size),), dtype=np.float32)
+    return spaces.Box(-1.0, 1.0, (obs_size(mode, patch_size, movers),), dtype=np.float32)
 
 
 def observe_cell(
-    grid: GridMap, cell: Cell, goal: Cell, mode: str, patch_size: int = DEFAULT_PATCH
+    grid: GridMap,
+    cell: Cell,
+    goal: Cell,
+    mode: str,
+    patch_size: int = DEFAULT_PATCH,
+    t: int = 0,
 ) -> np.ndarray:
-    """The observation of the drone sitting at the centre of `cell` (DESIGN.md §2)."""
+    """The observation of the drone sitting at the centre of `cell` at step t.
+
+    On a mover map the movers' cells at step t count as occupied in `paper`'s o bit and in the
+    blocked bits, `patch` appends a k×k mover channel after the occupancy patch, and every mode
+    ends with the phase (t mod L)/L, so that (cell, phase) is the Markov state.
+    """
     n1 = grid.size - 1
     x, y = cell
     gx, gy = goal
+    movers = set(grid.movers_at(t)) if grid.movers else ()
+
+    def blocked(c: Cell) -> bool:
+        return not grid.is_free(c) or c in movers
+
     if mode == "paper":
-        near = any((x + dx, y + dy) in grid.obstacles for dx, dy in MOVES)
+        near = any(
+            (x + dx, y + dy) in grid.obstacles or (x + dx, y + dy) in movers for dx, dy in MOVES
+        )
         vec = [x / n1, y / n1, manhattan(cell, goal) / (2 * n1), float(near)]
     else:
-        blocked = [float(not grid.is_free((x + dx, y + dy))) for dx, dy in MOVES]
-        vec = [x / n1, y / n1, (gx - x) / n1, (gy - y) / n1, *blocked]
+        vec = [x / n1, y / n1, (gx - x) / n1, (gy - y) / n1]
+        vec += [float(blocked((x + dx, y + dy))) for dx, dy in MOVES]
         if mode == "patch":
             r = patch_size // 2
-            for py in range(y + r, y - r - 1, -1):
-                for px in range(x - r, x + r + 1):
-                    vec.append(float(not grid.is_free((px, py))))
+            window = [
+                (px, py) for py in range(y + r, y - r - 1, -1) for px in range(x - r, x + r + 1)
+            ]
+            vec += [float(not grid.is_free(c)) for c in window]
+            if grid.movers:
+                vec += [float(c in movers) for c in window]
+    if grid.movers:
+        vec.append((t % grid.period) / grid.period)
     return np.asarray(vec, dtype=np.float32)
 
 
 def observation_table(
-    grid: GridMap, goal: Cell, mode: str, patch_size: int = DEFAULT_PATCH
+    grid: GridMap, goal: Cell, mode: str, patch_size: int = DEFAULT_PATCH, t: int = 0
 ) -> np.ndarray:
-    """Observations of every cell for one goal, indexed [y, x] (the grid world's fast path)."""
-    table = np.zeros((grid.size, grid.size, obs_size(mode, patch_size)), dtype=np.float32)
+    """Observations of every cell for one goal at step t, indexed [y, x] (the grid world's fast path)."""
+    size = obs_size(mode, patch_size, bool(grid.movers))
+    table = np.zeros((grid.size, grid.size, size), dtype=np.float32)
     for y in range(grid.size):
         for x in range(grid.size):
-            table[y, x] = observe_cell(grid, (x, y), goal, mode, patch_size)
+            table[y, x] = observe_cell(grid, (x, y), goal, mode, patch_size, t)
     return table
 
 
@@ -199,14 +282,20 @@ def set_position(obs: np.ndarray, mode: str, x: float, y: float, goal: Cell, n: 
         obs[3] = min(max((goal[1] - y) / n1, -1.0), 1.0)
 
 
-def obs_scale(mode: str, n: int, patch_size: int = DEFAULT_PATCH) -> np.ndarray:
-    """Per-component factors that turn an observation into the integers of its cell features."""
+def obs_scale(mode: str, n: int, patch_size: int = DEFAULT_PATCH, period: int = 0) -> np.ndarray:
+    """Per-component factors that turn an observation into the integers of its cell features.
+
+    `period` is L of a mover map (its phase feature times L is t mod L); 0 for a static map.
+    """
     n1 = n - 1
     if mode == "paper":
-        return np.array([n1, n1, 2 * n1, 1], dtype=np.float64)
-    scale = [n1] * 4 + [1] * 4
-    if mode == "patch":
-        scale += [1] * (patch_size * patch_size)
+        scale = [n1, n1, 2 * n1, 1]
+    else:
+        scale = [n1] * 4 + [1] * 4
+        if mode == "patch":
+            scale += [1] * (patch_size * patch_size * (2 if period else 1))
+    if period:
+        scale.append(period)
     return np.array(scale, dtype=np.float64)
 
 
@@ -234,6 +323,8 @@ class NavTask:
         start: Cell | None = None,
         goal: Cell | None = None,
         exclude_pairs: Iterable[tuple[Cell, Cell]] | None = None,
+        slip: float = 0.0,
+        allow_wait: bool = False,
     ) -> None:
         from dronenav_mj.maps import load_map
 
@@ -269,10 +360,30 @@ class NavTask:
             (tuple(s), tuple(g))
             for s, g in (exclude_pairs or ())  # type: ignore[misc]
         )
-        self.observation_space = observation_space(obs_mode, patch_size)
-        self.obs_scale = obs_scale(obs_mode, n, patch_size)
+        self.slip = check_slip(slip)
+        if not isinstance(allow_wait, bool):
+            raise ValueError(f"allow_wait must be true or false, got {allow_wait!r}")
+        self.allow_wait = allow_wait
+        self.n_actions = n_actions(allow_wait)
+        self.action_space = action_space(allow_wait)
+        self.has_movers = bool(self.grid.movers)
+        self.period = self.grid.period
+        self.observation_space = observation_space(obs_mode, patch_size, self.has_movers)
+        self.obs_scale = obs_scale(obs_mode, n, patch_size, self.period if self.has_movers else 0)
         self._component = sorted(self.grid.reachable_from(self.grid.start))
         self._tables: dict[Cell, np.ndarray] = {}
+
+    def observe(self, cell: Cell, goal: Cell, t: int) -> np.ndarray:
+        """The observation of `cell` at step t (a fresh array)."""
+        if self.has_movers:
+            return observe_cell(self.grid, cell, goal, self.obs_mode, self.patch_size, t)
+        return self.table(goal)[cell[1], cell[0]].copy()
+
+    def executed_action(self, action: int, rng: np.random.Generator) -> tuple[int, bool]:
+        """The move executed for `action` and whether it slipped; draws from rng only if slip > 0."""
+        if not self.slip:
+            return action, False
+        return slip_action(action, float(rng.random()), self.slip)
 
     def table(self, goal: Cell) -> np.ndarray:
         """Observation table of every cell for `goal` (cached)."""
@@ -307,9 +418,10 @@ class NavTask:
         cells = self._component
         if len(cells) < 2:
             raise ValueError("the map has fewer than two connected free cells")
+        occupied = set(self.grid.movers_at(0))
         for _ in range(10_000):
             i, j = rng.choice(len(cells), size=2, replace=False)
             pair = (cells[int(i)], cells[int(j)])
-            if pair not in self.exclude_pairs:
+            if pair not in self.exclude_pairs and pair[0] not in occupied:
                 return pair
         raise ValueError("every start/goal pair of the map is excluded")

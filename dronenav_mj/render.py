@@ -26,6 +26,7 @@ GOAL_RGB = (60, 180, 75)
 START_RGB = (250, 210, 120)
 TRAIL_RGB = (120, 160, 230)
 DRONE_RGB = (220, 50, 50)
+MOVER_RGB = (230, 140, 30)
 TRAIL_RGBA = np.array([1.0, 0.85, 0.2, 1.0], dtype=np.float32)
 TRAIL_WIDTH = 3.0
 """Width in pixels of the flown trail drawn into MuJoCo frames."""
@@ -92,8 +93,9 @@ def grid_frame(
     trail: Sequence[Cell] = (),
     cell_pixels: int = 32,
     drone_xy: tuple[float, float] | None = None,
+    movers: Sequence[tuple[float, float]] = (),
 ) -> np.ndarray:
-    """Top-down RGB image (north up): cells, pillars, goal, flown trail and the drone."""
+    """Top-down RGB image (north up): cells, pillars, movers (cell units), goal, trail, drone."""
     n, p = grid.size, cell_pixels
     img = np.empty((n * p, n * p, 3), dtype=np.uint8)
     img[:] = FREE_RGB
@@ -116,10 +118,13 @@ def grid_frame(
         img[r0 : r0 + p, c0 : c0 + p][disc] = PILLAR_RGB
     img[::p, :] = GRID_RGB
     img[:, ::p] = GRID_RGB
+    yy, xx = np.mgrid[0 : n * p, 0 : n * p]
+    for mx, my in movers:
+        mcx, mcy = (mx + 0.5) * p, (n - 1 - my + 0.5) * p
+        img[(xx - mcx) ** 2 + (yy - mcy) ** 2 <= (0.3 * p) ** 2] = MOVER_RGB
     dx, dy = drone_xy if drone_xy is not None else (float(cell[0]), float(cell[1]))
     cx = (dx + 0.5) * p
     cy = (n - 1 - dy + 0.5) * p
-    yy, xx = np.mgrid[0 : n * p, 0 : n * p]
     img[(xx - cx) ** 2 + (yy - cy) ** 2 <= (0.22 * p) ** 2] = DRONE_RGB
     return img
 

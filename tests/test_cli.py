@@ -105,7 +105,15 @@ def test_maps_commands():
     assert proc.returncode == 0 and "paper10" in proc.stdout
     proc = run("maps", "show", "paper10", "--json")
     info = json.loads(proc.stdout)
-    assert set(info) == {"size", "obstacles", "start", "goal", "optimal_length"}
+    assert set(info) == {
+        "size",
+        "obstacles",
+        "start",
+        "goal",
+        "movers",
+        "optimal_length",
+        "optimal_path",
+    }
     assert info["optimal_length"] == 22 and info["start"] == [0, 0]
     proc = run("maps", "show", "paper10", "--start", "0,9", "--goal", "9,0")
     assert proc.returncode == 0 and "start (0, 9)" in proc.stdout

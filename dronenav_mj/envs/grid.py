@@ -30,6 +30,8 @@ class GridNavEnv(gym.Env):
         goal: Cell | None = None,
         cell_pixels: int = 32,
         exclude_pairs: list[tuple[Cell, Cell]] | None = None,
+        slip: float = 0.0,
+        allow_wait: bool = False,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r} (choose from rgb_array, ansi)")
@@ -45,13 +47,15 @@ class GridNavEnv(gym.Env):
             start,
             goal,
             exclude_pairs,
+            slip,
+            allow_wait,
         )
         self.grid = self.task.grid
         self.obs_mode = obs_mode
         self.max_episode_steps = self.task.max_episode_steps
         self.render_mode = render_mode
         self.cell_pixels = cell_pixels
-        self.action_space = mdp.action_space()
+        self.action_space = self.task.action_space
         self.observation_space = self.task.observation_space
         self._cell: Cell = self.grid.start
         self._goal: Cell = self.grid.goal
@@ -74,21 +78,23 @@ class GridNavEnv(gym.Env):
         self._steps = 0
         self._trail = [self._cell]
         self._last = {}
-        x, y = self._cell
         info = {
             "cell": self._cell,
             "goal": self._goal,
             "distance": mdp.manhattan(self._cell, self._goal),
         }
-        return self._table[y, x].copy(), info
+        return self.task.observe(self._cell, self._goal, 0), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = mdp.check_action(action)
-        before = self._cell
-        outcome, after = mdp.grid_transition(self.grid, before, a, self._goal)
+        a = mdp.check_action(action, self.task.n_actions)
+        before, t = self._cell, self._steps
+        executed, slipped = self.task.executed_action(a, self.np_random)
+        outcome, after, hit = mdp.transition(self.grid, before, executed, self._goal, t)
         reward, terminated, info = mdp.step_reward_and_info(
-            self.task.reward, outcome, before, after, self._goal
+            self.task.reward, outcome, before, after, self._goal, slipped
         )
+        if hit is not None:
+            info["collision_with"] = hit
         if outcome != mdp.COLLISION:
             self._cell = after
         self._steps += 1
@@ -96,8 +102,13 @@ class GridNavEnv(gym.Env):
         info["TimeLimit.truncated"] = truncated
         self._trail.append(after)
         self._last = {"action": a, "reward": reward, "outcome": outcome}
-        x, y = after
-        return self._table[y, x].copy(), reward, terminated, truncated, info
+        return (
+            self.task.observe(after, self._goal, self._steps),
+            reward,
+            terminated,
+            truncated,
+            info,
+        )
 
     @property
     def cell(self) -> Cell:
@@ -115,17 +126,27 @@ class GridNavEnv(gym.Env):
         if self.render_mode == "rgb_array":
             from dronenav_mj.render import grid_frame
 
-            return grid_frame(self.grid, self._cell, self._goal, self._trail, self.cell_pixels)
+            return grid_frame(
+                self.grid,
+                self._cell,
+                self._goal,
+                self._trail,
+                self.cell_pixels,
+                movers=[(float(x), float(y)) for x, y in self.grid.movers_at(self._steps)],
+            )
         return None
 
     def _render_ansi(self) -> str:
         rows = []
+        movers = set(self.grid.movers_at(self._steps))
         for y in range(self.grid.size - 1, -1, -1):
             row = []
             for x in range(self.grid.size):
                 c = (x, y)
                 if c == self._cell:
                     row.append("D")
+                elif c in movers:
+                    row.append("M")
                 elif c == self._goal:
                     row.append("G")
                 elif c in self.grid.obstacles:

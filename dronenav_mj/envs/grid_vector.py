@@ -41,7 +41,7 @@ from dronenav_mj.envs.vector_info import (
     restore,
     snapshot,
 )
-from dronenav_mj.maps import Cell, GridMap
+from dronenav_mj.maps import HOVER, Cell, GridMap, mover_name, pillar_name
 
 # Outcome codes, ordered so that `code <= COLLISION` means "terminated"; RESET marks a copy whose
 # step call only resets it (NEXT_STEP autoreset): no reward, no step info.
@@ -58,6 +58,7 @@ STEP_INFO_KEYS = (
     "distance",
     "reward_outcome",
     "reward_shaping",
+    "slipped",
 )
 RESET_INFO_KEYS = ("cell", "goal", "distance")
 
@@ -66,21 +67,35 @@ ALLOWED_PAIRS_LIMIT = 1 << 22
 
 
 class GridLookup:
-    """Per-map lookup arrays over flat cell indices c = y·N + x: moves, outcomes, observations."""
+    """Per-map lookup arrays over flat cell indices c = y·N + x: moves, outcomes, observations.
 
-    def __init__(self, grid: GridMap, mode: str, patch_size: int = mdp.DEFAULT_PATCH) -> None:
+    With A actions, move tables are indexed A·c + a. On a mover map (period L) the outcome
+    and observation tables hold L phases one after the other: outcome of (c, a) at phase p at
+    index p·A·N² + A·c + a, the observation of c at phase p at row p·N² + c.
+    """
+
+    def __init__(
+        self,
+        grid: GridMap,
+        mode: str,
+        patch_size: int = mdp.DEFAULT_PATCH,
+        allow_wait: bool = False,
+    ) -> None:
         mdp.check_obs_mode(mode, patch_size)
         n = grid.size
         self.n = n
         self.mode = mode
+        self.actions = k = mdp.n_actions(allow_wait)
+        self.movers = bool(grid.movers)
+        self.period = grid.period
         cells = np.arange(n * n, dtype=np.intp)
         self.x = cells % n
         self.y = cells // n
         self.xy = np.stack([self.x, self.y], axis=1).astype(np.int64)
         occ = grid.occupancy()
         self.obstacle = occ.reshape(-1)
-        nxt = np.empty((n * n, 4), dtype=np.intp)
-        code = np.empty((n * n, 4), dtype=np.int8)
+        nxt = np.empty((n * n, k), dtype=np.intp)
+        code = np.empty((n * n, k), dtype=np.int8)
         for a, (dx, dy) in enumerate(mdp.MOVES):
             nx, ny = self.x + dx, self.y + dy
             inside = (nx >= 0) & (nx < n) & (ny >= 0) & (ny < n)
@@ -89,17 +104,51 @@ class GridLookup:
             code[:, a] = np.where(
                 inside, np.where(self.obstacle[target], COLLISION, MOVE), OFF_GRID
             )
+        if allow_wait:
+            nxt[:, HOVER] = cells
+            code[:, HOVER] = MOVE
         self.next_cell = nxt.reshape(-1)
-        """Cell reached by action a from cell c, at index 4·c + a (the cell itself when off-grid)."""
+        """Cell reached by action a from cell c, at index A·c + a (the cell itself when off-grid)."""
         self.land_cell = np.where(code == COLLISION, cells[:, None], nxt).reshape(-1)
         """Cell the drone is in after action a from cell c (a collision leaves it in c)."""
         self.move_code = code.reshape(-1)
-        """Outcome code of action a from cell c ignoring the goal, at index 4·c + a."""
+        """Outcome code of action a from cell c ignoring the goal (and movers), at index A·c + a."""
         n1 = n - 1
         self.dist_lut = (np.arange(2 * n - 1) / (2 * n1)).astype(np.float32)
         self.rel_lut = (np.arange(-n1, n1 + 1) / n1).astype(np.float32)
-        self.static_obs = self._static_obs(occ, mode, patch_size)
-        """Observation of every cell with the goal-dependent components left at 0."""
+        if self.movers:
+            self._mover_tables(grid, patch_size)
+        else:
+            self.static_obs = self._static_obs(occ, mode, patch_size)
+            """Observation of every cell with the goal-dependent components left at 0."""
+
+    def _mover_tables(self, grid: GridMap, patch_size: int) -> None:
+        """Per-phase outcome codes, hit movers and observations (from mdp's rules, cell by cell)."""
+        n, k, period = self.n, self.actions, self.period
+        code = np.tile(self.move_code, period)
+        hit = np.full(code.shape, -1, dtype=np.int16)
+        rows = []
+        for p in range(period):
+            for c in range(n * n):
+                cell = (int(self.x[c]), int(self.y[c]))
+                if self.obstacle[c]:
+                    continue
+                for a in range(k):
+                    i = p * k * n * n + k * c + a
+                    if code[i] == COLLISION:
+                        continue
+                    after = tuple(self.xy[self.next_cell[k * c + a]])
+                    m = grid.mover_hit(cell, after, p)  # type: ignore[arg-type]
+                    if m is not None:
+                        code[i], hit[i] = COLLISION, m
+            table = mdp.observation_table(grid, (0, 0), self.mode, patch_size, p)
+            rows.append(table.reshape(n * n, -1))
+        self.phase_code = code
+        """Outcome code of (c, a) at phase p ignoring the goal, movers included."""
+        self.phase_hit = hit
+        """Index of the mover hit by (c, a) at phase p, or -1."""
+        self.static_obs = np.concatenate(rows)
+        """Observation of every (phase, cell) row with the goal-dependent components left over."""
 
     def _static_obs(self, occ: np.ndarray, mode: str, patch_size: int) -> np.ndarray:
         n, n1 = self.n, self.n - 1
@@ -133,10 +182,16 @@ class GridLookup:
         return np.abs(dx, out=dx) + np.abs(dy, out=dy)
 
     def observe(
-        self, cells: np.ndarray, gx: np.ndarray, gy: np.ndarray, dist: np.ndarray | None = None
+        self,
+        cells: np.ndarray,
+        gx: np.ndarray,
+        gy: np.ndarray,
+        dist: np.ndarray | None = None,
+        phase: np.ndarray | None = None,
     ) -> np.ndarray:
         """Observations (float32, one row per cell) of cells with goals (gx, gy); dist if known."""
-        obs = self.static_obs.take(cells, axis=0)
+        rows = cells if phase is None else cells + phase * (self.n * self.n)
+        obs = self.static_obs.take(rows, axis=0)
         if self.mode == "paper":
             if dist is None:
                 dist = self.distance(cells, gx, gy)
@@ -148,19 +203,30 @@ class GridLookup:
         return obs
 
     def goal_tables(self, goal: int) -> tuple[np.ndarray, np.ndarray]:
-        """Observation and distance of every cell for one goal (flat index)."""
+        """Observation of every (phase,) cell row and distance of every cell for one goal."""
         cells = np.arange(self.n * self.n, dtype=np.intp)
         gx = np.full(cells.shape, self.x[goal])
         gy = np.full(cells.shape, self.y[goal])
         dist = self.distance(cells, gx, gy)
-        return self.observe(cells, gx, gy, dist), dist
+        if not self.movers:
+            return self.observe(cells, gx, gy, dist), dist
+        obs = [
+            self.observe(cells, gx, gy, dist, np.full_like(cells, p)) for p in range(self.period)
+        ]
+        return np.concatenate(obs), dist
 
     def move_tables(self, goal: int, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Outcome code and distance after each move (index 4·c + a) for one goal."""
-        code = self.move_code.copy()
-        code[self.next_cell == goal] = GOAL
-        before = np.repeat(dist, 4)
-        after = np.where(KEEPS_DISTANCE.take(code), before, dist.take(self.next_cell))
+        """Outcome code and distance after each move (index [p·A·N² +] A·c + a) for one goal."""
+        nxt = self.next_cell
+        if self.movers:
+            code = self.phase_code.copy()
+            nxt = np.tile(nxt, self.period)
+            code[(nxt == goal) & (code != COLLISION)] = GOAL
+        else:
+            code = self.move_code.copy()
+            code[nxt == goal] = GOAL
+        before = np.tile(np.repeat(dist, self.actions), self.period if self.movers else 1)
+        after = np.where(KEEPS_DISTANCE.take(code), before, dist.take(nxt))
         return code, after
 
 
@@ -183,6 +249,8 @@ class GridNavVectorEnv(VectorEnv):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         exclude_pairs: list[tuple[Cell, Cell]] | None = None,
         render_mode: str | None = None,
+        slip: float = 0.0,
+        allow_wait: bool = False,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
@@ -201,6 +269,8 @@ class GridNavVectorEnv(VectorEnv):
             start,
             goal,
             exclude_pairs,
+            slip,
+            allow_wait,
         )
         self.grid = self.task.grid
         self.num_envs = int(num_envs)
@@ -208,12 +278,15 @@ class GridNavVectorEnv(VectorEnv):
         self.max_episode_steps = self.task.max_episode_steps
         self.render_mode = None
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
-        self.single_action_space = mdp.action_space()
+        self.single_action_space = self.task.action_space
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.single_observation_space = self.task.observation_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
 
-        self._lk = GridLookup(self.grid, obs_mode, patch_size)
+        self._lk = GridLookup(self.grid, obs_mode, patch_size, allow_wait)
+        self._movers = self._lk.movers
+        self._slip = self.task.slip
+        self._perp = np.array([*mdp.PERPENDICULAR, (HOVER, HOVER)][: self._lk.actions])
         cfg = self.task.reward
         self._reward_by_code = np.array([*(mdp.outcome_reward(cfg, o) for o in CODE_OUTCOMES), 0.0])
         self._shaping = cfg.distance_shaping
@@ -454,7 +527,7 @@ class GridNavVectorEnv(VectorEnv):
         """One action per copy; finished copies are reset per `autoreset_mode`."""
         if not self._was_reset:
             raise RuntimeError("call reset() before step()")
-        a = check_actions(actions, self.num_envs)
+        a = check_actions(actions, self.num_envs, self._lk.actions)
         lk = self._lk
         mode = self.autoreset_mode
         if mode == AutoresetMode.DISABLED and self._needs_reset.any():
@@ -463,23 +536,31 @@ class GridNavVectorEnv(VectorEnv):
                 f"copy {i} finished its episode: reset it with options={{'reset_mask': ...}} "
                 "before stepping it (autoreset_mode=DISABLED)"
             )
-        pos = self._pos
-        move = pos << 2
-        move += a
-        nxt = lk.next_cell.take(move)
         reset_now = self._needs_reset
         reset_idx = reset_now.nonzero()[0] if mode == AutoresetMode.NEXT_STEP else _NONE
+        slipped = None
+        if self._slip:
+            a, slipped = self._slipped(a, reset_now)
+        pos = self._pos
+        if lk.actions == 4:
+            move = pos << 2
+            move += a
+        else:
+            move = pos * lk.actions + a
+        nxt = lk.next_cell.take(move)
+        # a mover map's outcome tables hold every phase: offset by the phase of this step
+        at = move + (self._steps % lk.period) * (lk.actions * lk.n * lk.n) if self._movers else move
         d_before = self._dist
         d_next = None
         if self._all_fixed_goal:  # the goal is in the per-move tables
-            code = self._fixed_code.take(move)
-            d_after = self._fixed_after.take(move)
+            code = self._fixed_code.take(at)
+            d_after = self._fixed_after.take(at)
             if reset_idx.size:
                 code[reset_idx] = RESET
                 d_after[reset_idx] = d_before.take(reset_idx)
         else:
-            code = lk.move_code.take(move)
-            code[nxt == self._gpos] = GOAL
+            code = (lk.phase_code if self._movers else lk.move_code).take(at)
+            code[(nxt == self._gpos) & (code != COLLISION)] = GOAL
             if reset_idx.size:
                 code[reset_idx] = RESET
             d_next = lk.distance(nxt, self._gx, self._gy)
@@ -493,7 +574,8 @@ class GridNavVectorEnv(VectorEnv):
             reward = base.copy()
         terminated = code <= COLLISION
         collided = code == COLLISION
-        self._pos = lk.land_cell.take(move)
+        hits = self._collision_names(collided, nxt, at) if collided.any() else None
+        self._pos = np.where(collided, pos, nxt) if self._movers else lk.land_cell.take(move)
         self._obs_cell = nxt
         self._dist = d_after
         self._steps += 1
@@ -509,11 +591,12 @@ class GridNavVectorEnv(VectorEnv):
             "off_grid": code == OFF_GRID,
             "reward_outcome": base,
             "reward_shaping": shaping,
+            "slipped": np.zeros(self.num_envs, dtype=bool) if slipped is None else slipped,
         }
         if mode == AutoresetMode.SAME_STEP:
             done = terminated | truncated
             if done.any():
-                info = self._same_step_reset(obs, values, done)
+                info = self._same_step_reset(obs, values, done, hits)
                 self._needs_reset = np.zeros(self.num_envs, dtype=bool)
                 return obs, reward, terminated, truncated, info
         # NEXT_STEP copies being reset have code RESET, so their step values are all zero
@@ -522,6 +605,8 @@ class GridNavVectorEnv(VectorEnv):
             stepped = ~reset_now
             for key, value in values.items():
                 info[key], info["_" + key] = value, stepped.copy()
+        if hits is not None:
+            info["collision_with"], info["_collision_with"] = hits, collided.copy()
         everyone = np.ones(self.num_envs, dtype=bool)
         info["cell"], info["_cell"] = lk.xy.take(nxt, axis=0), everyone
         info["distance"], info["_distance"] = d_after.copy(), everyone.copy()
@@ -534,12 +619,39 @@ class GridNavVectorEnv(VectorEnv):
 
     def _observe(self, cells: np.ndarray, dist: np.ndarray | None = None) -> np.ndarray:
         """Observations of the copies at `cells` (their own goals); `dist` their goal distances."""
+        lk = self._lk
+        phase = self._steps % lk.period if self._movers else None
         if self._all_fixed_goal:
-            return self._fixed_obs.take(cells, axis=0)
-        return self._lk.observe(cells, self._gx, self._gy, dist)
+            rows = cells if phase is None else cells + phase * (lk.n * lk.n)
+            return self._fixed_obs.take(rows, axis=0)
+        return lk.observe(cells, self._gx, self._gy, dist, phase)
+
+    def _slipped(self, a: np.ndarray, resetting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The executed actions (mdp.slip_action, one uniform draw per copy) and who slipped."""
+        u = self.np_random.random(self.num_envs)
+        slipped = (u < self._slip) & (a != HOVER) & ~resetting
+        side = (u >= 0.5 * self._slip).astype(np.intp)
+        executed = a.copy()
+        executed[slipped] = self._perp[a[slipped], side[slipped]]
+        return executed, slipped
+
+    def _collision_names(self, collided: np.ndarray, nxt: np.ndarray, at: np.ndarray) -> np.ndarray:
+        """`info["collision_with"]` of the colliding copies: a pillar's or a mover's name."""
+        names = np.full(self.num_envs, None, dtype=object)
+        for i in np.flatnonzero(collided):
+            cell = nxt[i]
+            if self._lk.obstacle[cell]:
+                names[i] = pillar_name(tuple(int(v) for v in self._lk.xy[cell]))
+            else:
+                names[i] = mover_name(int(self._lk.phase_hit[at[i]]))
+        return names
 
     def _same_step_reset(
-        self, obs: np.ndarray, values: dict[str, np.ndarray], done: np.ndarray
+        self,
+        obs: np.ndarray,
+        values: dict[str, np.ndarray],
+        done: np.ndarray,
+        hits: np.ndarray | None = None,
     ) -> dict[str, Any]:
         """SAME_STEP: final_obs/final_info of the finished copies, which are reset into `obs`."""
         lk = self._lk
@@ -557,6 +669,9 @@ class GridNavVectorEnv(VectorEnv):
             "final_info": masked(values, done),
             "_final_info": done.copy(),
         }
+        if hits is not None:
+            final = info["final_info"]
+            final["collision_with"], final["_collision_with"] = hits, hits != None  # noqa: E711
         self._reset_copies(idx)
         obs[idx] = self._reset_obs(idx)
         if idx.size < self.num_envs:
@@ -570,11 +685,12 @@ class GridNavVectorEnv(VectorEnv):
         return info
 
     def _reset_obs(self, idx: np.ndarray) -> np.ndarray:
-        """First observations of copies `idx`, which have just been reset."""
+        """First observations of copies `idx`, which have just been reset (phase 0)."""
         s = self._pos[idx]
         if self._all_fixed_goal:
             return self._fixed_obs.take(s, axis=0)
-        return self._lk.observe(s, self._gx[idx], self._gy[idx], self._dist[idx])
+        phase = np.zeros_like(s) if self._movers else None
+        return self._lk.observe(s, self._gx[idx], self._gy[idx], self._dist[idx], phase)
 
     def _add_reset_info(self, info: dict[str, Any], mask: np.ndarray, idx: np.ndarray) -> None:
         """Reset keys (cell = start, goal, distance) for copies `idx`, merged into `info`."""

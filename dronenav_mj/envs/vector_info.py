@@ -18,8 +18,9 @@ def parse_autoreset_mode(value: AutoresetMode | str) -> AutoresetMode:
         raise ValueError(f"unknown autoreset_mode {value!r} ({names})") from None
 
 
-def check_actions(actions: Any, num_envs: int) -> np.ndarray:
-    """The actions as an intp array of shape (B,), or ValueError naming the bad value."""
+def check_actions(actions: Any, num_envs: int, count: int = 4) -> np.ndarray:
+    """The actions as an intp array of shape (B,) in 0..count-1, or ValueError naming the bad value."""
+    top = count - 1
     a = np.asarray(actions)
     b = num_envs
     if a.shape != (b,):
@@ -31,17 +32,17 @@ def check_actions(actions: Any, num_envs: int) -> np.ndarray:
             try:
                 ai = a.astype(np.intp)
             except (TypeError, ValueError):
-                raise ValueError(f"actions must be integers in 0..3, got {a!r}") from None
+                raise ValueError(f"actions must be integers in 0..{top}, got {a!r}") from None
             if not np.array_equal(ai, a):
-                raise ValueError(f"actions must be integers in 0..3, got {a!r}")
+                raise ValueError(f"actions must be integers in 0..{top}, got {a!r}")
             a = ai
         elif a.dtype.kind == "u" or a.dtype.itemsize > np.dtype(np.intp).itemsize:
-            if a.max() > 3:
-                raise ValueError(f"actions must be integers in 0..3, got {a.max()!r}")
+            if a.max() > top:
+                raise ValueError(f"actions must be integers in 0..{top}, got {a.max()!r}")
         a = a.astype(np.intp)
-    if (a.view(np.uintp) > 3).any():  # negatives wrap to huge values
-        bad = a[(a < 0) | (a > 3)][0]
-        raise ValueError(f"actions must be integers in 0..3, got {bad!r}")
+    if (a.view(np.uintp) > top).any():  # negatives wrap to huge values
+        bad = a[(a < 0) | (a > top)][0]
+        raise ValueError(f"actions must be integers in 0..{top}, got {bad!r}")
     return a
 
 

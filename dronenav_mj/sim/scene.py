@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from dronenav_mj.maps import Cell, GridMap
+from dronenav_mj.maps import Cell, GridMap, pillar_name
 
 
 def _models_dir() -> Path:
@@ -81,11 +81,6 @@ def cell_centre(cell: Cell, cell_size: float = 1.0) -> tuple[float, float]:
 def to_cell_units(x: float, y: float, cell_size: float = 1.0) -> tuple[float, float]:
     """World (x, y) in cell units: cell (i, j)'s centre is (i, j)."""
     return x / cell_size - 0.5, y / cell_size - 0.5
-
-
-def pillar_name(cell: Cell) -> str:
-    """Geom name of the pillar standing on an obstacle cell."""
-    return f"pillar_{cell[0]}_{cell[1]}"
 
 
 @dataclass
