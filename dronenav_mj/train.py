@@ -604,7 +604,9 @@ def train_run(
 def training_summary(
     rows: list[dict[str, Any]], wall_s: float, window: int = 100
 ) -> dict[str, Any]:
-    """Headline numbers of a training run (totals and last-window rates)."""
+    """Headline numbers of a training run (totals and last-window rates), and its machine (`cpu`)."""
+    from dronenav_mj.numerics import environment
+
     last = rows[-window:]
     return {
         "episodes": len(rows),
@@ -621,6 +623,7 @@ def training_summary(
         "final_collision_rate": float(np.mean([r["collision"] for r in last])) if last else None,
         "total_collisions": int(sum(r["collision"] for r in rows)),
         "total_successes": int(sum(r["success"] for r in rows)),
+        "cpu": environment(),
     }
 
 

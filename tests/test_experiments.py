@@ -127,6 +127,8 @@ def test_tiny_reproduce_writes_every_file(tiny_runs):
             assert claim["verdict"] in (HOLDS, DOES_NOT_HOLD, INCONCLUSIVE)
     trial = results["trials"][0]
     assert set(trial) >= {"name", "tags", "config", "summary", "curve", "evals"}
+    (machine,) = results["cpu"]  # the machine, once; not in each trial
+    assert machine["vendor"] and "mkl_cbwr_branch" in machine and "cpu" not in trial["summary"]
     assert (out / "runs" / trial["name"] / "metrics.csv").is_file()
     report = (out / "report.md").read_text()
     assert "## The paper's claims" in report and "Physics vs grid" in report

@@ -308,9 +308,22 @@ def _payload(
         "profile": asdict(profile),
         "with_algos": list(with_algos),
         "versions": versions(),
+        "cpu": machines(results),
         "trials": [_without_timing(r) for r in results],
         **aggregate(results, profile),
     }
+
+
+def machines(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The distinct `cpu` records of the trials' runs (each trial's lives in its summary.json)."""
+    from dronenav_mj.numerics import environment
+
+    found: list[dict[str, Any]] = []
+    for r in results:
+        record = (r.get("summary") or {}).get("cpu")
+        if record is not None and record not in found:
+            found.append(record)
+    return found or [environment()]
 
 
 def _interim_report(
@@ -374,12 +387,15 @@ def _timing_totals(invocations: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 TIMING_KEYS = ("wall_s", "steps_per_s", "trial_wall_s", "wall_to_solve", "evaluations", "traceback")
+MACHINE_KEYS = ("cpu",)
+"""Kept once at the top of results.json, so trials compare across machines."""
 
 
 def _without_timing(obj: Any) -> Any:
     """A copy of a result without wall-clock figures (so results do not depend on the machine load)."""
     if isinstance(obj, dict):
-        return {k: _without_timing(v) for k, v in obj.items() if k not in TIMING_KEYS}
+        skip = TIMING_KEYS + MACHINE_KEYS
+        return {k: _without_timing(v) for k, v in obj.items() if k not in skip}
     if isinstance(obj, list):
         return [_without_timing(v) for v in obj]
     return obj

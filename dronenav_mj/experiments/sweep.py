@@ -170,7 +170,7 @@ def run_sweep(
 ) -> dict[str, Any]:
     """Run a sweep file into `out`: one directory per trial, then sweep.json and sweep.md."""
     from dronenav_mj.agents.base import atomic_write_bytes
-    from dronenav_mj.experiments.reproduce import _without_timing
+    from dronenav_mj.experiments.reproduce import _without_timing, machines
     from dronenav_mj.train import write_json
 
     spec = load_sweep(path)
@@ -185,6 +185,7 @@ def run_sweep(
         "spec": spec,
         "table": table,
         "errors": errors,
+        "cpu": machines(results),
         "trials": [_without_timing(r) for r in results],
     }
     write_json(out / "sweep.json", payload)
