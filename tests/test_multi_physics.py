@@ -64,3 +64,12 @@ def test_grid_and_physics_agree_on_random_actions(seed):
         joint = random_joint(rng, 12, 3)
         a, b = replay(grid_env, joint), replay(phys_env, joint)
         assert compare(a, b) == (sum(len(s) for s in a),) * 2
+
+
+def test_video_of_a_flight(tmp_path):
+    from dronenav_mj.multi_video import record_flight
+
+    env = dronenav_mj.parallel_env(map=parse_text(CROSS), agents=2, world="physics")
+    out = record_flight(env, [[3, 2], [0, 0]], tmp_path / "f.gif", fps=5, size=(64, 48))
+    assert out["frames"] >= 3 and (tmp_path / "f.gif").stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.gif"]

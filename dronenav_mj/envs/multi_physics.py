@@ -68,9 +68,11 @@ class MultiQuadEnv(MultiDroneEnv):
         render_width: int = 640,
         render_height: int = 480,
         render_camera: str = "overview",
+        tick_hook: Any = None,
         **task_kwargs: Any,
     ) -> None:
-        """`task_kwargs`: obs_mode, reward, max_episode_steps, allow_wait, patch_size, nearest."""
+        """`task_kwargs`: obs_mode, reward, max_episode_steps, allow_wait, patch_size, nearest;
+        `tick_hook(env)` is called after every controller tick (video frames)."""
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r} (choose from rgb_array)")
         self._setup_agents(MultiTask(map=map, agents=agents, scen=scen, **task_kwargs))
@@ -101,6 +103,7 @@ class MultiQuadEnv(MultiDroneEnv):
         self.render_size = (render_width, render_height)
         self.render_camera = render_camera
         self._renderer: Any = None
+        self.tick_hook = tick_hook
         self.np_random = np.random.default_rng()
         k = self.task.k
         self.cells = np.zeros(k, dtype=np.intp)
@@ -249,6 +252,8 @@ class MultiQuadEnv(MultiDroneEnv):
             mujoco.mj_step(m, d, CONTROL_SUBSTEPS)
             self._hold_parked(flying & ~active)
             tick += 1
+            if self.tick_hook is not None:
+                self.tick_hook(self)
         settled &= active
         return {
             "crash": crash,
