@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 import os
@@ -20,20 +18,11 @@ import numpy as np
 from dronenav_mj import mdp
 from dronenav_mj.agents.base import Agent, EnvSpec, atomic_write_bytes, coerce, save_checkpoint
 from dronenav_mj.maps import Cell, load_map
+from dronenav_mj.runlog import METRIC_COLUMNS, RunLog, metrics_csv
+
+__all__ = ["METRIC_COLUMNS", "metrics_csv"]  # the metrics format lives in runlog
 
 WORLDS = ("grid", "physics")
-METRIC_COLUMNS = (
-    "episode",
-    "env_steps",
-    "return",
-    "length",
-    "success",
-    "collision",
-    "off_grid",
-    "epsilon",
-    "loss",
-    "wall_s",
-)
 
 GRID_ENV_KEYS: dict[str, Any] = {"max_episode_steps": 0, "patch_size": mdp.DEFAULT_PATCH}
 PHYSICS_ENV_KEYS: dict[str, Any] = {
@@ -414,29 +403,6 @@ def _plain(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
 
-def metrics_csv(rows: list[dict[str, Any]]) -> str:
-    """CSV text of the metrics rows (base columns first, agent extras after)."""
-    extras: list[str] = []
-    for row in rows:
-        for key in row:
-            if key not in METRIC_COLUMNS and key not in extras:
-                extras.append(key)
-    buf = io.StringIO()
-    writer = csv.DictWriter(buf, fieldnames=[*METRIC_COLUMNS, *extras], lineterminator="\n")
-    writer.writeheader()
-    for row in rows:
-        writer.writerow({k: _fmt(v) for k, v in row.items()})
-    return buf.getvalue()
-
-
-def _fmt(value: Any) -> Any:
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        return f"{value:.6g}"
-    return value
-
-
 def write_json(path: str | Path, obj: Any) -> None:
     """Atomic JSON write (NaN becomes null)."""
     atomic_write_bytes(path, (json.dumps(_jsonable(obj), indent=2) + "\n").encode())
@@ -500,8 +466,12 @@ def train_run(
     on_episode: Callable[[dict[str, Any], Agent], None] | None = None,
     resume: bool = False,
     checkpoint_every: int = DEFAULT_CHECKPOINT_EVERY,
+    tensorboard: bool | None = None,
 ) -> dict[str, Any]:
     """Train as `cfg` says and write config.json, metrics.csv, agent.pt, summary.json into `out`.
+
+    metrics.csv grows by a row every episode and, with `tensorboard` (default: when it is
+    installed), TensorBoard event files hold the same scalars (runlog.RunLog).
 
     The run lives in a hidden `.NAME.partial` sibling until it is complete, with a resume
     checkpoint every `checkpoint_every` episodes; `resume=True` continues it from there (the
@@ -538,6 +508,7 @@ def train_run(
         env.unwrapped.np_random = generator
     else:
         tmp = prepare_out_dir(out)
+    log: RunLog | None = None
     try:
         if not resume:
             config = cfg.to_dict()
@@ -545,6 +516,12 @@ def train_run(
             config["map_text"] = grid.to_text()
             config["version"] = __version__
             write_json(tmp / "config.json", config)
+        log = RunLog(tmp, rows, tensorboard)
+
+        def finished(row: dict[str, Any]) -> None:
+            if on_episode is not None:
+                on_episode(row, agent)
+            log.episode(row)
 
         def save(done: list[dict[str, Any]], wall_s: float, **extra: Any) -> None:
             payload = {
@@ -558,8 +535,7 @@ def train_run(
             save_checkpoint(tmp / CHECKPOINT, payload)
 
         def hook(row: dict[str, Any]) -> None:
-            if on_episode is not None:
-                on_episode(row, agent)
+            finished(row)
             episode = row["episode"]
             if checkpoint_every and episode % checkpoint_every == 0 and episode < cfg.episodes:
                 save(rows, row["wall_s"])
@@ -574,7 +550,7 @@ def train_run(
                     cfg.episodes,
                     cfg.seed,
                     progress,
-                    on_episode=None if on_episode is None else lambda row: on_episode(row, agent),
+                    on_episode=finished,
                     checkpoint=lambda done, loop: save(done, loop["wall_s"], vector=loop),
                     checkpoint_every=checkpoint_every,
                     resume=(rows, state["vector"]) if resume else None,
@@ -588,6 +564,7 @@ def train_run(
         save_checkpoint(tmp / "agent.pt", agent.state_dict())
         summary = training_summary(rows, wall)
         write_json(tmp / "summary.json", summary)
+        log.close()
         (tmp / CHECKPOINT).unlink(missing_ok=True)
         if out.is_dir():
             out.rmdir()
@@ -597,6 +574,8 @@ def train_run(
             shutil.rmtree(tmp, ignore_errors=True)
         raise
     finally:
+        if log is not None:
+            log.close()
         env.close()
     return summary
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from dronenav_mj.cli import main
+from dronenav_mj.runlog import tensorboard_available
 
 TINY = "...G\n.#..\n....\nS...\n"
 
@@ -51,12 +52,10 @@ def test_train_eval_round_trip(tmp_path: Path, tiny_map: Path, capsys):
         ]
     )
     assert rc == 0
-    assert {p.name for p in out.iterdir()} == {
-        "config.json",
-        "metrics.csv",
-        "agent.pt",
-        "summary.json",
-    }
+    names = {p.name for p in out.iterdir()}
+    events = {n for n in names if n.startswith("events.out.tfevents.")}
+    assert names - events == {"config.json", "metrics.csv", "agent.pt", "summary.json"}
+    assert bool(events) == tensorboard_available()
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert len(rows) == 300
     assert list(rows[0])[:10] == [
