@@ -60,29 +60,122 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+class _Help(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Help that shows every default (those left to the run config are named in the text)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.default in (None, argparse.SUPPRESS) or "(default" in text:
+            return text
+        if isinstance(action, argparse._StoreTrueAction):  # an off switch: nothing to show
+            return text
+        if isinstance(action.default, list) and not action.default:
+            return text
+        return super()._get_help_string(action)
+
+
+def default_workers() -> int:
+    """The CPU cores this process may run on (its affinity mask, else the machine's count)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (no usage dump), exit code 2."""
+    """argparse with one-line errors (no usage dump), exit code 2, and help built on demand."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _Help)
+        super().__init__(*args, **kwargs)
+        self.lazy_help: Any = None
+        """Called once before help is shown: fills in text that needs heavy imports."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
         print(f"{self.prog}: error: {message}", file=sys.stderr)
         raise SystemExit(EXIT_USAGE)
 
+    def format_help(self) -> str:
+        if self.lazy_help is not None:
+            self.lazy_help(self)
+            self.lazy_help = None
+        return super().format_help()
+
+
+RUN_FLAGS = {"algo", "world", "map", "episodes", "seed", "obs", "start_goal", "num_envs"}
+"""train flags whose default comes from RunConfig (or the --config file)."""
+
+
+def _train_help(parser: argparse.ArgumentParser) -> None:
+    """Name RunConfig's defaults in the train flags and list every `--set` key."""
+    from dronenav_mj.train import RunConfig
+
+    defaults = RunConfig()
+    for action in parser._actions:
+        if action.dest in RUN_FLAGS and action.default is None:
+            value = getattr(defaults, "obs_mode" if action.dest == "obs" else action.dest)
+            action.help = f"{action.help or ''} (default: {value}, or the --config file)".strip()
+    parser.epilog = set_keys_help()
+
+
+def _set_help(parser: argparse.ArgumentParser) -> None:
+    parser.epilog = set_keys_help(agents=False)
+
+
+def _profile_text(name: str) -> str:
+    """What a reproduce profile runs, in a few words."""
+    from dronenav_mj.experiments.reproduce import PROFILES
+
+    p = PROFILES[name]
+    extras = [f"{p.random_maps} random map{'s' * (p.random_maps != 1)}"] if p.random_maps else []
+    extras.append("the DQN family" if p.family else "no DQN-family ablations")
+    return f"{p.seeds} seeds x {p.episodes} episodes on {p.map}, {', '.join(extras)}"
+
+
+def set_keys_help(agents: bool = True) -> str:
+    """Every `--set` key with its default and meaning: per algorithm, reward and env keys."""
+    from dronenav_mj.docstrings import settings_help
+    from dronenav_mj.mdp import RewardConfig
+    from dronenav_mj.train import GRID_ENV_KEYS, PHYSICS_ENV_KEYS
+
+    lines = ["--set KEY=VALUE keys (default shown):"]
+    if agents:
+        from dronenav_mj.agents.registry import REGISTRY, known_algos
+
+        by_config: dict[type, list[str]] = {}
+        for name in known_algos():
+            config_cls, _, preset = REGISTRY[name]
+            shown = " ".join(f"{k}={v}" for k, v in preset.items())
+            by_config.setdefault(config_cls, []).append(f"{name} ({shown})" if shown else name)
+        for config_cls, names in by_config.items():
+            lines += ["", f"--algo {', '.join(names)}:", *settings_help(config_cls)]
+    lines += ["", "rewards (any algo):", *settings_help(RewardConfig, prefix="reward.")]
+    grid = " ".join(f"{k}={v}" for k, v in GRID_ENV_KEYS.items())
+    physics = " ".join(f"{k}={v}" for k, v in PHYSICS_ENV_KEYS.items())
+    lines += ["", "env (0 = the env's default):", f"  {grid}", "env (--world physics only):"]
+    lines.append(f"  {physics}")
+    return "\n".join(lines)
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The argparse tree of every subcommand."""
+    from dronenav_mj import __version__
+
     parser = _Parser(
         prog="dronenav-mj", description="Drone navigation benchmark: grid world and MuJoCo physics."
     )
+    parser.add_argument("--version", action="version", version=f"dronenav-mj {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("train", help="train an agent and write a run directory")
+    p.lazy_help = _train_help
     p.add_argument(
         "--algo", default=None, help="qlearning, dqn, ... (`dronenav-mj algos` lists them all)"
     )
-    p.add_argument("--world", choices=["grid", "physics"], default=None)
+    p.add_argument("--world", choices=["grid", "physics"], default=None, help="world to train in")
     p.add_argument("--map", default=None, help="built-in name, random:N:DENSITY:SEED or a file")
-    p.add_argument("--episodes", type=_positive_int, default=None)
-    p.add_argument("--seed", type=_seed, default=None)
+    p.add_argument("--episodes", type=_positive_int, default=None, help="training episodes")
+    p.add_argument("--seed", type=_seed, default=None, help="seed of agent and env")
     p.add_argument(
         "--seeds",
         default=None,
@@ -96,10 +189,17 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="with --seeds: runs per lockstep group (default: all)",
     )
-    p.add_argument("--obs", choices=["paper", "relative", "patch"], default=None)
-    p.add_argument("--start-goal", choices=["fixed", "random"], default=None)
-    p.add_argument("--start", type=_cell, default=None, help="X,Y")
-    p.add_argument("--goal", type=_cell, default=None, help="X,Y")
+    p.add_argument(
+        "--obs", choices=["paper", "relative", "patch"], default=None, help="observation mode"
+    )
+    p.add_argument(
+        "--start-goal",
+        choices=["fixed", "random"],
+        default=None,
+        help="the map's start and goal, or random reachable pairs each episode",
+    )
+    p.add_argument("--start", type=_cell, default=None, help="X,Y (default: the map's)")
+    p.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the map's)")
     p.add_argument(
         "--num-envs",
         type=_positive_int,
@@ -107,7 +207,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="train from N env copies stepped together (a vector env)",
     )
     p.add_argument("--config", type=Path, default=None, help="TOML file of run settings")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="an agent, reward.* or env setting (repeatable; keys listed below)",
+    )
     p.add_argument("--out", type=Path, default=None, help="the new run directory")
     p.add_argument(
         "--resume",
@@ -116,54 +223,115 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="continue an interrupted run (its saved config wins)",
     )
-    p.add_argument("--checkpoint-every", type=_positive_int, default=100, metavar="EPISODES")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--checkpoint-every",
+        type=_positive_int,
+        default=100,
+        metavar="EPISODES",
+        help="episodes between resume checkpoints",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-tensorboard",
+        action="store_true",
+        help="write no TensorBoard event files (written when tensorboard is installed)",
+    )
 
     p = sub.add_parser("eval", help="evaluate a trained run greedily")
-    p.add_argument("run_dir", type=Path)
-    p.add_argument("--world", choices=["grid", "physics"], default=None)
-    p.add_argument("--map", default=None)
-    p.add_argument("--episodes", type=_positive_int, default=10)
-    p.add_argument("--start-goal", choices=["fixed", "random"], default=None)
-    p.add_argument("--start", type=_cell, default=None)
-    p.add_argument("--goal", type=_cell, default=None)
-    p.add_argument("--seed", type=_seed, default=0)
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.lazy_help = _set_help
+    p.add_argument("run_dir", type=Path, help="a trained run directory")
+    p.add_argument(
+        "--world", choices=["grid", "physics"], default=None, help="(default: the run's world)"
+    )
+    p.add_argument("--map", default=None, help="(default: the run's map)")
+    p.add_argument("--episodes", type=_positive_int, default=10, help="greedy episodes")
+    p.add_argument(
+        "--start-goal",
+        choices=["fixed", "random"],
+        default=None,
+        help="(default: the run's start/goal mode)",
+    )
+    p.add_argument("--start", type=_cell, default=None, help="X,Y (default: the run's)")
+    p.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the run's)")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the first episode")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a reward.* or env setting (repeatable; keys listed below)",
+    )
     p.add_argument(
         "--json", type=Path, default=None, help="output file (default RUN_DIR/eval.json)"
     )
 
     p = sub.add_parser("video", help="record a video of a policy flying a map")
     p.add_argument("run_dir", type=Path, nargs="?", default=None, help="a trained run directory")
-    p.add_argument("--policy", choices=["astar", "random"], default=None)
-    p.add_argument("--world", choices=["grid", "physics"], default=None)
-    p.add_argument("--map", default=None)
-    p.add_argument("--start", type=_cell, default=None)
-    p.add_argument("--goal", type=_cell, default=None)
-    p.add_argument("--out", type=Path, required=True, help="FILE.mp4 or FILE.gif")
-    p.add_argument("--camera", choices=["overview", "chase", "top"], default="overview")
-    p.add_argument("--size", type=_size, default=(640, 480), help="WxH")
-    p.add_argument("--episodes", type=_positive_int, default=1)
-    p.add_argument("--seed", type=_seed, default=0)
-    p.add_argument("--fps", type=_positive_int, default=30)
     p.add_argument(
-        "--max-steps", type=_positive_int, default=None, help="cut episodes after N actions"
+        "--policy",
+        choices=["astar", "random"],
+        default=None,
+        help="a named policy instead of a run",
     )
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--world",
+        choices=["grid", "physics"],
+        default=None,
+        help="(default: the run's world; grid for --policy)",
+    )
+    p.add_argument("--map", default=None, help="(default: the run's map; paper10 for --policy)")
+    p.add_argument("--start", type=_cell, default=None, help="X,Y (default: the map's)")
+    p.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the map's)")
+    p.add_argument("--out", type=Path, required=True, help="FILE.mp4 or FILE.gif")
+    p.add_argument(
+        "--camera", choices=["overview", "chase", "top"], default="overview", help="physics camera"
+    )
+    p.add_argument("--size", type=_size, default=(640, 480), help="WxH")
+    p.add_argument("--episodes", type=_positive_int, default=1, help="episodes to record")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the first episode")
+    p.add_argument("--fps", type=_positive_int, default=30, help="frames per second")
+    p.add_argument(
+        "--max-steps",
+        type=_positive_int,
+        default=None,
+        help="cut episodes after N actions (default: run them to the end)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("plot", help="draw the paper's figures from run directories")
-    p.add_argument("run_dirs", type=Path, nargs="+")
+    p.add_argument("run_dirs", type=Path, nargs="+", help="trained run directories")
     p.add_argument("--out", type=Path, required=True, help="output directory for PNGs")
 
     p = sub.add_parser("reproduce", help="the paper's comparison, the ablations and a report")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--quick", dest="profile", action="store_const", const="quick")
-    group.add_argument("--full", dest="profile", action="store_const", const="full")
-    group.add_argument("--profile", dest="profile", choices=["tiny", "quick", "full"])
-    p.add_argument("--workers", type=_positive_int, default=1)
-    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    group.add_argument(
+        "--quick",
+        dest="profile",
+        action="store_const",
+        const="quick",
+        help=f"{_profile_text('quick')} (the default profile)",
+    )
+    group.add_argument(
+        "--full",
+        dest="profile",
+        action="store_const",
+        const="full",
+        help=f"the paper-scale run: {_profile_text('full')}",
+    )
+    group.add_argument(
+        "--profile",
+        dest="profile",
+        choices=["tiny", "quick", "full"],
+        help=f"a profile by name (tiny: {_profile_text('tiny')}, a smoke test)",
+    )
+    workers = default_workers()
+    p.add_argument(
+        "--workers", type=_positive_int, default=workers, help="trials run at once (the cores)"
+    )
+    p.add_argument("--backend", choices=["local", "ray"], default="local", help="trial runner")
     p.add_argument("--address", default=None, help="Ray cluster address (ray backend)")
-    p.add_argument("--no-video", action="store_true")
+    p.add_argument("--no-video", action="store_true", help="no flight video in the report")
     p.add_argument(
         "--with-algo",
         action="append",
@@ -176,16 +344,18 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="run nothing: report the finished trials as report-interim.md",
     )
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--out", type=Path, required=True, help="the reproduction's directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("sweep", help="run every combination of a sweep TOML file")
-    p.add_argument("file", type=Path)
-    p.add_argument("--backend", choices=["local", "ray"], default="local")
+    p.add_argument("file", type=Path, help="the sweep TOML file")
+    p.add_argument("--backend", choices=["local", "ray"], default="local", help="trial runner")
     p.add_argument("--address", default=None, help="Ray cluster address, e.g. 127.0.0.1:6379")
-    p.add_argument("--workers", type=_positive_int, default=1)
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument(
+        "--workers", type=_positive_int, default=workers, help="trials run at once (the cores)"
+    )
+    p.add_argument("--out", type=Path, required=True, help="the sweep's directory")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     sub.add_parser("algos", help="list the algorithms (built-in and plugins) and their settings")
 
@@ -193,12 +363,12 @@ def build_parser() -> argparse.ArgumentParser:
     msub = p.add_subparsers(dest="maps_command", required=True)
     msub.add_parser("list", help="list the built-in maps")
     ps = msub.add_parser("show", help="show a map")
-    ps.add_argument("map")
-    ps.add_argument("--start", type=_cell, default=None)
-    ps.add_argument("--goal", type=_cell, default=None)
+    ps.add_argument("map", help="built-in name, random:N:DENSITY:SEED or a file")
+    ps.add_argument("--start", type=_cell, default=None, help="X,Y (default: the map's)")
+    ps.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the map's)")
     ps.add_argument("--scen", default=None, help="Moving AI .scen file, or random[:SEED]")
     ps.add_argument("--agents", type=_positive_int, default=None, help="the first K drones")
-    ps.add_argument("--json", action="store_true")
+    ps.add_argument("--json", action="store_true", help="print JSON instead of the picture")
     return parser
 
 
@@ -344,6 +514,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             progress=not args.no_progress,
             resume=True,
             checkpoint_every=args.checkpoint_every,
+            tensorboard=False if args.no_tensorboard else None,
         )
         print(f"resumed and finished {args.resume}: {summary['episodes']} episodes")
         return 0
@@ -353,7 +524,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     if args.seeds is not None:
         return _train_seeds(args, cfg)
     summary = train_run(
-        cfg, args.out, progress=not args.no_progress, checkpoint_every=args.checkpoint_every
+        cfg,
+        args.out,
+        progress=not args.no_progress,
+        checkpoint_every=args.checkpoint_every,
+        tensorboard=False if args.no_tensorboard else None,
     )
     print(
         f"trained {cfg.algo} on {cfg.map} ({cfg.world}) for {summary['episodes']} episodes, "

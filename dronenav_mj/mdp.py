@@ -76,10 +76,15 @@ class RewardConfig:
     """Every number of the reward table (DESIGN.md §2); shaping adds k·(d_before − d_after)."""
 
     goal: float = 10.0
+    """Reward for reaching the goal (terminates)."""
     collision: float = -10.0
+    """Reward for entering an obstacle / any contact (terminates)."""
     off_grid: float = -1.0
+    """Reward for a move off the grid (the drone stays put)."""
     step: float = -0.1
+    """Reward for any other move."""
     distance_shaping: float = 0.0
+    """k of the shaping term k·(d_before − d_after) on moves (0 = off)."""
 
     def __post_init__(self) -> None:
         for f in fields(self):

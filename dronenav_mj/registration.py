@@ -1,4 +1,4 @@
-"""Gymnasium registration of DroneNav/Grid-v0 and DroneNav/Quad-v0."""
+"""Gymnasium registration of DroneNav/Grid-v0 and DroneNav/Quad-v0 (each with its vector env)."""
 
 import gymnasium as gym
 
@@ -15,4 +15,8 @@ def register_envs() -> None:
             vector_entry_point="dronenav_mj.envs.grid_vector:GridNavVectorEnv",
         )
     if QUAD_ID not in gym.registry:
-        gym.register(id=QUAD_ID, entry_point="dronenav_mj.envs.physics:QuadNavEnv")
+        gym.register(
+            id=QUAD_ID,
+            entry_point="dronenav_mj.envs.physics:QuadNavEnv",
+            vector_entry_point="dronenav_mj.envs.physics_vector:QuadNavVectorEnv",
+        )

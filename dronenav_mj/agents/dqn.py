@@ -65,29 +65,53 @@ class DQNConfig:
     """
 
     hidden: tuple[int, ...] = (64, 64)
+    """Widths of the ReLU hidden layers of the Q-network (the paper's two-layer MLP)."""
     lr: float = 1e-3
+    """Adam step size."""
     gamma: float = 0.95
+    """Discount factor of the TD target."""
     batch_size: int = 64
+    """Transitions sampled from the replay buffer per gradient step."""
     buffer_size: int = 50_000
+    """Capacity of the replay buffer (transitions)."""
     learning_starts: int = 1_000
+    """Env steps of pure collection before the first gradient step."""
     train_freq: int = 1
+    """Env steps between learning phases."""
     gradient_steps: int = 1
+    """Gradient steps per learning phase."""
     target_update_interval: int = 100
+    """Env steps between target-network updates."""
     tau: float = 1.0
+    """Target update rate: 1 = hard copy, else θ⁻ ← (1 − τ)·θ⁻ + τ·θ."""
     epsilon_start: float = 1.0
+    """ε of the ε-greedy policy at the first step."""
     epsilon_end: float = 0.05
+    """ε after the decay (held from then on)."""
     epsilon_decay_steps: int = 3_000
+    """Env steps over which ε decays linearly from epsilon_start to epsilon_end."""
     loss: str = "mse"
+    """TD loss: "mse" (the paper) or "huber"."""
     max_grad_norm: float = 10.0
+    """Gradient-norm clip (0 disables clipping)."""
     double: bool = False
+    """Double DQN: the online net picks the next action, the target net scores it."""
     dueling: bool = False
+    """Dueling head: value and mean-subtracted advantage streams."""
     per: bool = False
+    """Proportional prioritized replay (sum-tree) instead of uniform sampling."""
     per_alpha: float = 0.6
+    """Priority exponent α of prioritized replay."""
     per_beta_start: float = 0.4
+    """Importance-sampling exponent β at the first step."""
     per_beta_end: float = 1.0
+    """β after its linear anneal."""
     per_beta_steps: int = 100_000
+    """Env steps over which β anneals from per_beta_start to per_beta_end."""
     per_eps: float = 1e-6
+    """Added to |δ| so that every priority is positive."""
     n_step: int = 1
+    """n of n-step returns (cut at episode ends; terminations do not bootstrap)."""
 
     def __post_init__(self) -> None:
         if not self.hidden or any(h < 1 for h in self.hidden):

@@ -34,11 +34,17 @@ class QLearningConfig:
     """
 
     alpha: float = 0.5
+    """Step size α of Q(s,a) += α·(r + γ·max Q(s',·) − Q(s,a))."""
     gamma: float = 0.95
+    """Discount factor."""
     epsilon_start: float = 1.0
+    """ε of the ε-greedy policy in the first episode."""
     epsilon_end: float = 0.01
+    """ε after the decay (held from then on)."""
     epsilon_decay_episodes: int = 500
+    """Episodes over which ε decays linearly from epsilon_start to epsilon_end."""
     init_value: float = 0.0
+    """Q-value of every action of a state never updated (0 is optimistic under the step cost)."""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.alpha <= 1.0:

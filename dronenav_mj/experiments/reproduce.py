@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import platform
+import sys
 import threading
 import time
 from dataclasses import asdict, dataclass
@@ -94,6 +95,11 @@ PROFILES = {
     ),
 }
 
+SB3_MISSING = (
+    "reproduce: stable_baselines3 is not installed; skipping the SB3 DQN reference trials "
+    "(pip install 'dronenav-mj[sb3]' to run them)"
+)
+
 GRID_ALGOS = ("qlearning", "dqn")
 FAMILY = (
     ("double-dqn", {}),
@@ -175,7 +181,7 @@ def build_trials(profile: Profile, with_algos: tuple[str, ...] = ()) -> list[Tri
                     tags,
                     heldout[:5],
                 )
-    if profile.sb3:
+    if profile.sb3 and sb3_available():
         for s in seeds:
             run = dict(
                 algo="sb3-dqn", map=map_name, episodes=profile.episodes, seed=s, obs_mode="relative"
@@ -227,6 +233,16 @@ def build_trials(profile: Profile, with_algos: tuple[str, ...] = ()) -> list[Tri
     return trials
 
 
+def sb3_available() -> bool:
+    """Whether Stable-Baselines3 (the `sb3` extra) can be imported."""
+    import importlib.util
+
+    try:
+        return importlib.util.find_spec("stable_baselines3") is not None
+    except ValueError:  # present in sys.modules without a spec
+        return False
+
+
 def reproduce(
     profile_name: str | Profile,
     out: str | Path,
@@ -256,6 +272,8 @@ def reproduce(
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: exists and is not a directory")
     trials = build_trials(profile, tuple(with_algos))
+    if profile.sb3 and not sb3_available():
+        print(SB3_MISSING, file=sys.stderr)
     timing_path = out / "timing.json"
     history = _past_invocations(timing_path)
     if interim:
