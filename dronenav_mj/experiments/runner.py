@@ -246,17 +246,75 @@ def run_trials(
     return _run_local(dicts, str(out_dir), workers, progress, on_result)
 
 
+class EpisodeProgress:
+    """A progress bar in training episodes over all trials, running ones included.
+
+    A thread counts the rows of each unfinished trial's live metrics.csv every `poll_s`;
+    the postfix shows the finished trials.
+    """
+
+    def __init__(
+        self, dicts: list[dict], out_dir: str, progress: bool, desc: str, poll_s: float = 2.0
+    ) -> None:
+        import threading
+
+        from tqdm import tqdm
+
+        self.dirs = [Path(out_dir) / d["name"] for d in dicts]
+        self.budget = [int(d["run"].get("episodes", 0)) for d in dicts]
+        self.open = set(range(len(dicts)))
+        self.bar = tqdm(total=sum(self.budget), disable=not progress, desc=desc, unit="ep")
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._update()
+        self._thread = threading.Thread(target=self._poll, args=(poll_s,), daemon=True)
+        if progress:
+            self._thread.start()
+
+    def _count(self, i: int) -> int:
+        from dronenav_mj.runlog import episodes_logged
+        from dronenav_mj.train import partial_dir
+
+        if i not in self.open:
+            return self.budget[i]
+        done = max(episodes_logged(self.dirs[i]), episodes_logged(partial_dir(self.dirs[i])))
+        return min(done, self.budget[i])
+
+    def _update(self) -> None:
+        with self._lock:
+            total = sum(self._count(i) for i in range(len(self.dirs)))
+            self.bar.n = total
+            self.bar.set_postfix_str(
+                f"trials {len(self.dirs) - len(self.open)}/{len(self.dirs)}", refresh=False
+            )
+            self.bar.refresh()
+
+    def _poll(self, poll_s: float) -> None:
+        while not self._stop.wait(poll_s):
+            self._update()
+
+    def finished(self, i: int) -> None:
+        """Trial i is done (trained and evaluated, or failed)."""
+        self.open.discard(i)
+        self._update()
+
+    def close(self) -> None:
+        """Stop polling and close the bar."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join()
+        self.bar.close()
+
+
 def _run_local(
     dicts: list[dict], out_dir: str, workers: int, progress: bool, on_result: Callable | None
 ) -> list[dict]:
-    from tqdm import tqdm
-
     results: list[dict | None] = [None] * len(dicts)
-    bar = tqdm(total=len(dicts), disable=not progress, desc="trials", unit="trial")
+    bar = EpisodeProgress(dicts, out_dir, progress, "episodes")
     if workers == 1:
         for i, d in enumerate(dicts):
             results[i] = run_trial(d, out_dir)
-            bar.update(1)
+            bar.finished(i)
             if on_result is not None:
                 on_result(results[i])
     else:
@@ -274,7 +332,7 @@ def _run_local(
                 for fut in done:
                     i = pending.pop(fut)
                     results[i] = fut.result()
-                    bar.update(1)
+                    bar.finished(i)
                     if on_result is not None:
                         on_result(results[i])
     bar.close()
@@ -304,7 +362,6 @@ def _run_ray(
         import ray
     except ImportError:
         raise ValueError("the ray backend needs Ray: pip install 'dronenav-mj[ray]'") from None
-    from tqdm import tqdm
 
     started = False
     if not ray.is_initialized():
@@ -320,13 +377,13 @@ def _run_ray(
         refs = [remote.remote(d, out_dir) for d in dicts]
         index = {ref: i for i, ref in enumerate(refs)}
         results: list[dict | None] = [None] * len(dicts)
-        bar = tqdm(total=len(refs), disable=not progress, desc="trials (ray)", unit="trial")
+        bar = EpisodeProgress(dicts, out_dir, progress, "episodes (ray)")
         remaining = list(refs)
         while remaining:
             done, remaining = ray.wait(remaining, num_returns=1)
             for ref in done:
                 results[index[ref]] = ray.get(ref)
-                bar.update(1)
+                bar.finished(index[ref])
                 if on_result is not None:
                     on_result(results[index[ref]])
         bar.close()

@@ -84,6 +84,7 @@ def train_sb3(
     from dronenav_mj.agents.registry import agent_config
     from dronenav_mj.evaluate import evaluate
     from dronenav_mj.experiments.runner import learning_curve
+    from dronenav_mj.runlog import RunLog
     from dronenav_mj.train import (
         env_from_config,
         metrics_csv,
@@ -108,6 +109,8 @@ def train_sb3(
         def _on_step(self) -> bool:
             env.epsilon = float(model.exploration_rate)
             n = len(env.rows)
+            while len(log.rows) < n:
+                log.episode(env.rows[len(log.rows)])
             if eval_env is not None and n and n % eval_every == 0 and self.locals["dones"][0]:
                 row = env.rows[-1]
                 res = evaluate(eval_env, greedy, len(pairs) if pairs else 1, 0, pairs)
@@ -117,8 +120,12 @@ def train_sb3(
     if run_dir.exists():
         shutil.rmtree(run_dir)
     tmp = prepare_out_dir(run_dir)
+    log = RunLog(tmp, [])
     t0 = time.perf_counter()
-    model.learn(total_timesteps=total, callback=StopAfterEpisodes())
+    try:
+        model.learn(total_timesteps=total, callback=StopAfterEpisodes())
+    finally:
+        log.close()
     wall = time.perf_counter() - t0
     config = cfg.to_dict()
     config["agent_config"] = {
