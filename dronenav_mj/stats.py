@@ -100,3 +100,76 @@ def describe(scores: np.ndarray | list, seed: int = 0, reps: int = 2000) -> dict
         "iqm_lo": lo,
         "iqm_hi": hi,
     }
+
+
+def _resample(arr: np.ndarray, reps: int, rng: np.random.Generator) -> np.ndarray:
+    """[reps, runs, tasks] stratified bootstrap samples of a [runs, tasks] array."""
+    idx = rng.integers(0, arr.shape[0], size=(reps, *arr.shape))
+    return np.take_along_axis(arr[None], idx, axis=1)
+
+
+def iqm_batch(samples: np.ndarray) -> np.ndarray:
+    """IQM of each row of a [reps, ...] array (all scores of a row pooled)."""
+    flat = np.sort(samples.reshape(samples.shape[0], -1), axis=1)
+    n = flat.shape[1]
+    cut = int(0.25 * n)
+    return flat[:, cut : n - cut].mean(axis=1)
+
+
+def _percentiles(stats: np.ndarray, confidence: float) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = np.quantile(stats, [(1 - confidence) / 2, 1 - (1 - confidence) / 2], axis=0)
+    return lo, hi
+
+
+def interval_estimates(
+    scores: np.ndarray | list, reps: int = 2000, confidence: float = 0.95, seed: int = 0
+) -> dict[str, tuple[float, float, float]]:
+    """IQM and mean of [runs, tasks] scores, each with a stratified-bootstrap percentile CI."""
+    arr = _as_2d(scores)
+    samples = _resample(arr, reps, np.random.default_rng(seed))
+    out = {}
+    for name, point, stats in (
+        ("iqm", iqm(arr), iqm_batch(samples)),
+        ("mean", float(arr.mean()), samples.reshape(reps, -1).mean(axis=1)),
+    ):
+        lo, hi = _percentiles(stats, confidence)
+        out[name] = (float(point), float(lo), float(hi))
+    return out
+
+
+def performance_profile(
+    scores: np.ndarray | list,
+    taus: np.ndarray | list,
+    reps: int = 2000,
+    confidence: float = 0.95,
+    seed: int = 0,
+    higher_is_better: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fraction of runs scoring above each τ (at or below it when lower is better), with CIs."""
+    arr = _as_2d(scores)
+    t = np.asarray(taus, dtype=np.float64)
+
+    def fraction(a: np.ndarray) -> np.ndarray:  # [..., runs, tasks] -> [..., taus]
+        hit = a[..., None] > t if higher_is_better else a[..., None] <= t
+        return hit.mean(axis=(-3, -2))
+
+    lo, hi = _percentiles(fraction(_resample(arr, reps, np.random.default_rng(seed))), confidence)
+    return fraction(arr), lo, hi
+
+
+def iqm_curve(
+    curves: np.ndarray | list, reps: int = 2000, confidence: float = 0.95, seed: int = 0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """IQM across runs at each point of [runs, points] curves, with stratified-bootstrap bands."""
+    arr = np.asarray(curves, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[0] == 0:
+        raise ValueError(f"curves must be a non-empty [runs, points] array, got shape {arr.shape}")
+    rng = np.random.default_rng(seed)
+    idx = rng.integers(0, arr.shape[0], size=(reps, arr.shape[0]))
+    samples = np.sort(arr[idx], axis=1)  # [reps, runs, points]
+    n = arr.shape[0]
+    cut = int(0.25 * n)
+    stats = samples[:, cut : n - cut].mean(axis=1)
+    point = np.sort(arr, axis=0)[cut : n - cut].mean(axis=0)
+    lo, hi = _percentiles(stats, confidence)
+    return point, lo, hi

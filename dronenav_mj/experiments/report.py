@@ -370,6 +370,7 @@ def _figures_and_video(out: Path, payload: dict[str, Any], video: bool) -> list[
         lines += [f"![{p.stem}](figures/{p.name})" for p in written]
     except Exception as exc:  # figures are an extra: the numbers above stand without them
         lines.append(f"(figures could not be drawn: {type(exc).__name__}: {exc})")
+    lines += _rliable_lines(out, payload)
     if video:
         best = _best_dqn(payload)
         if best is not None:
@@ -400,6 +401,27 @@ def _figures_and_video(out: Path, payload: dict[str, Any], video: bool) -> list[
                 ]
             except Exception as exc:
                 lines.append(f"(video could not be recorded: {type(exc).__name__}: {exc})")
+    return lines
+
+
+def _rliable_lines(out: Path, payload: dict[str, Any]) -> list[str]:
+    """The across-seed figures (experiments/figures.py) of every head-to-head group."""
+    lines = [
+        "",
+        "### Across seeds (rliable-style)",
+        "",
+        "Every head-to-head group, both observations: IQM learning curves with stratified-"
+        "bootstrap 95% bands, performance profiles, the probability that an algorithm finds a "
+        "shorter path than Q-learning, and IQM/mean interval estimates (Agarwal et al. 2021).",
+        "",
+    ]
+    try:
+        from dronenav_mj.experiments.figures import make_rliable_figures
+
+        written = make_rliable_figures(payload, out / "runs", out / "figures")
+        lines += [f"![{p.stem}](figures/{p.name})" for p in written]
+    except Exception as exc:  # figures are an extra: the numbers above stand without them
+        lines.append(f"(figures could not be drawn: {type(exc).__name__}: {exc})")
     return lines
 
 
