@@ -299,6 +299,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
+    p = sub.add_parser("watch", help="fly a policy live in the browser (MuJoCo's web viewer)")
+    p.add_argument("run_dir", type=Path, nargs="?", default=None, help="a trained run directory")
+    p.add_argument(
+        "--policy", choices=["astar", "random"], default=None, help="a named policy instead of a run"
+    )
+    p.add_argument("--world", choices=["physics"], default="physics", help="the world shown")
+    p.add_argument("--map", default=None, help="(default: the run's map; paper10 for --policy)")
+    p.add_argument("--start", type=_cell, default=None, help="X,Y (default: the map's)")
+    p.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the map's)")
+    p.add_argument("--episodes", type=_positive_int, default=1, help="episodes flown live")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the first episode")
+    p.add_argument("--port", type=_positive_int, default=8080, help="HTTP port of the viewer")
+    p.add_argument("--speed", type=float, default=1.0, help="playback speed (1 = real time)")
+    p.add_argument(
+        "--replays",
+        type=_seed,
+        default=None,
+        help="replays of the recorded flights after the live ones (default: until Ctrl-C)",
+    )
+
     p = sub.add_parser("plot", help="draw the paper's figures from run directories")
     p.add_argument("run_dirs", type=Path, nargs="+", help="trained run directories")
     p.add_argument("--out", type=Path, required=True, help="output directory for PNGs")
@@ -382,6 +402,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "eval": cmd_eval,
             "video": cmd_video,
             "plot": cmd_plot,
+            "watch": cmd_watch,
             "reproduce": cmd_reproduce,
             "sweep": cmd_sweep,
             "maps": cmd_maps,
@@ -629,6 +650,31 @@ def cmd_video(args: argparse.Namespace) -> int:
         max_steps=args.max_steps,
     )
     print(f"wrote {result['frames']} frames ({', '.join(result['outcomes'])}) -> {args.out}")
+    return 0
+
+
+def cmd_watch(args: argparse.Namespace) -> int:
+    """`watch`: a policy flying the physics world, streamed to the browser."""
+    from dronenav_mj.watch import watch
+
+    if (args.run_dir is None) == (args.policy is None):
+        raise UserError("give either a RUN_DIR or --policy astar|random")
+    if not 1 <= args.port <= 65535:
+        raise UserError(f"--port {args.port}: not a TCP port (1..65535)")
+    result = watch(
+        run_dir=args.run_dir,
+        policy=args.policy,
+        world=args.world,
+        map_spec=args.map,
+        start=args.start,
+        goal=args.goal,
+        episodes=args.episodes,
+        seed=args.seed,
+        port=args.port,
+        speed=args.speed,
+        replays=args.replays,
+    )
+    print(f"watched {result['label']}: {', '.join(result['outcomes']) or 'no episode finished'}")
     return 0
 
 
