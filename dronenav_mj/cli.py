@@ -302,7 +302,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("watch", help="fly a policy live in the browser (MuJoCo's web viewer)")
     p.add_argument("run_dir", type=Path, nargs="?", default=None, help="a trained run directory")
     p.add_argument(
-        "--policy", choices=["astar", "random"], default=None, help="a named policy instead of a run"
+        "--policy",
+        choices=["astar", "random"],
+        default=None,
+        help="a named policy instead of a run",
     )
     p.add_argument("--world", choices=["physics"], default="physics", help="the world shown")
     p.add_argument("--map", default=None, help="(default: the run's map; paper10 for --policy)")

@@ -95,8 +95,9 @@ def test_agrees_with_the_rliable_package():
     frac, lo, hi = performance_profile(x, taus, reps=5_000, seed=2)
     dists, bands = rly.create_performance_profile({"x": x}, taus, reps=5_000)
     np.testing.assert_allclose(frac, dists["x"], atol=1e-12)
-    np.testing.assert_allclose(lo, bands["x"][0], atol=0.03)
-    np.testing.assert_allclose(hi, bands["x"][1], atol=0.03)
+    # band ends move in steps of 1/30 (30 scores) and rliable draws unseeded: two steps
+    np.testing.assert_allclose(lo, bands["x"][0], atol=0.07)
+    np.testing.assert_allclose(hi, bands["x"][1], atol=0.07)
     assert bootstrap_ci(x, iqm, reps=2000, seed=3)[1:] == pytest.approx(ours["iqm"][1:], abs=0.04)
 
 
