@@ -32,14 +32,15 @@ def agent_policy(agent: Any) -> Policy:
 
 
 def astar_policy(env: gym.Env) -> Policy:
-    """The A* oracle: from the current cell, the first move of a shortest path to the goal."""
+    """The A* oracle: from the current cell (and phase), the first action of a shortest path."""
     base = env.unwrapped
 
     def policy(obs: np.ndarray, info: dict[str, Any]) -> int:
-        path = astar_path(base.grid, base.cell, base.goal)
+        wait = base.task.allow_wait
+        path = astar_path(base.grid, base.cell, base.goal, phase=base._steps, allow_wait=wait)
         if path is None or len(path) < 2:
             return 0
-        return path_actions(path[:2])[0]
+        return path_actions(path[:2], base.grid.size, wait)[0]
 
     return policy
 

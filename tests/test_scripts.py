@@ -18,6 +18,7 @@ CASES = {
     "soak.py": ["--actions", "20"],
     "robustness.py": ["--only", "nominal", "--episodes", "1"],
     "bench_mapf.py": ["--tiny", "3", "--agents", "2", "--scenarios", "1", "--maps", "open10"],
+    "mover_agreement.py": ["--maps", "1", "--sequences", "2", "--length", "5", "--size", "5"],
     "multi_agreement.py": [
         "--maps",
         "physics5",

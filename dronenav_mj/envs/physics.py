@@ -27,6 +27,13 @@ Ornstein–Uhlenbeck horizontal force (1 s correlation time, updated at 100 Hz),
 scales mass and inertia by independent factors uniform in [1 − j, 1 + j] per episode, and
 `sensor_noise` is the std (m) of the Gaussian position noise the controller and the observation
 see. Set `env._tick_hook = f` to have f(env) called after every controller tick.
+
+Movers (`mover:` lines) are mocap pillars of the static pillars' size that glide to their next
+cell over the first `sim.movers.MOVER_TIME` (0.9 s) of every action (see `sim.movers`); an
+action on a mover map lasts at least that long, and touching a mover is a collision that
+reports the commanded cell, as the grid world does. `slip=p` turns the commanded move into a
+perpendicular one (mdp.slip_action, drawn first in the step) and the drone flies there;
+`allow_wait=True` adds the hover action (id 4): fly to the own cell's centre.
 """
 
 from __future__ import annotations
@@ -40,8 +47,9 @@ import mujoco
 import numpy as np
 
 from dronenav_mj import mdp
-from dronenav_mj.maps import Cell, GridMap
+from dronenav_mj.maps import Cell, GridMap, mover_name
 from dronenav_mj.sim.control import ControlGains, QuadController
+from dronenav_mj.sim.movers import MOVER_TIME, MoverTrack
 from dronenav_mj.sim.scene import SceneConfig, build_scene, cell_centre
 
 CONTROL_SUBSTEPS = 5
@@ -123,6 +131,8 @@ class QuadNavEnv(gym.Env):
         render_height: int = 480,
         render_camera: str = "overview",
         exclude_pairs: list[tuple[Cell, Cell]] | None = None,
+        slip: float = 0.0,
+        allow_wait: bool = False,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"unknown render_mode {render_mode!r} (choose from rgb_array)")
@@ -146,13 +156,15 @@ class QuadNavEnv(gym.Env):
             start,
             goal,
             exclude_pairs,
+            slip,
+            allow_wait,
         )
         self.grid = self.task.grid
         self.obs_mode = obs_mode
         self.max_episode_steps = self.task.max_episode_steps
         self.render_mode = render_mode
         self.render_width, self.render_height = render_width, render_height
-        self.action_space = mdp.action_space()
+        self.action_space = self.task.action_space
         self.observation_space = self.task.observation_space
 
         self.scene = build_scene(self.grid, SceneConfig(cell_size=cell_size, altitude=altitude))
@@ -168,6 +180,20 @@ class QuadNavEnv(gym.Env):
                 f"max_action_time must be at least one controller tick ({self.control_dt} s), "
                 f"got {max_action_time!r}"
             )
+        self._movers: MoverTrack | None = None
+        self._min_ticks = 0
+        if self.grid.movers:
+            if self.max_action_time < MOVER_TIME:
+                raise ValueError(
+                    f"max_action_time must be at least the movers' {MOVER_TIME} s on a mover "
+                    f"map, got {max_action_time!r}"
+                )
+            self._movers = MoverTrack(self.grid, self.scene.mover_mocaps, self.cell_size)
+            self._min_ticks = math.ceil(MOVER_TIME / self.control_dt - 1e-9)
+        self._mover_names = {mover_name(i) for i in range(len(self.grid.movers))}
+        self._mover_geoms = frozenset(
+            self.model.geom(mover_name(i)).id for i in range(len(self.grid.movers))
+        )
         body = self.scene.drone_body
         self.controller = QuadController(self.model, body, gains, self.control_dt)
         self._body = body
@@ -191,7 +217,7 @@ class QuadNavEnv(gym.Env):
         self._broken = False
         self._wind_xy = (0.0, 0.0)
         self._gust_xy = (0.0, 0.0)
-        self._last_obs = self._table[self._cell[1], self._cell[0]].copy()
+        self._last_obs = self.task.observe(self._cell, self._goal, 0)
         self._place(self._cell)
 
     # ------------------------------------------------------------ public surface
@@ -233,19 +259,22 @@ class QuadNavEnv(gym.Env):
         return obs, info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = mdp.check_action(action)
+        a = mdp.check_action(action, self.task.n_actions)
         before = self._cell
         if self._broken:
             return self._frozen_step(before)
-        dx, dy = mdp.MOVES[a]
+        a, slipped = self.task.executed_action(a, self.np_random)
+        dx, dy = mdp.MOVES[a] if a != mdp.HOVER else (0, 0)
         nxt = (before[0] + dx, before[1] + dy)
         off_grid = not self.grid.in_bounds(nxt)
         target = before if off_grid else nxt
         tx, ty = cell_centre(target, self.cell_size)
+        if self._movers is not None:
+            self._movers.start(self._steps)
         flight = self._fly(tx, ty, self.altitude, hold=off_grid)
-        outcome, after, collision_with = self._outcome(flight, before, off_grid)
+        outcome, after, collision_with = self._outcome(flight, before, off_grid, target)
         reward, terminated, info = mdp.step_reward_and_info(
-            self.task.reward, outcome, before, after, self._goal
+            self.task.reward, outcome, before, after, self._goal, slipped
         )
         if outcome != mdp.COLLISION and not flight.unstable:
             self._cell = after
@@ -256,8 +285,11 @@ class QuadNavEnv(gym.Env):
         self._trail.append(after)
         info.update(self._flight_info(flight, collision_with))
         info["TimeLimit.truncated"] = timeout
-        # a pillar hit reports the pillar's cell, as the grid world does: its plain observation
-        pillar_hit = outcome == mdp.COLLISION and after in self.grid.obstacles
+        # a pillar or mover hit reports the commanded cell, as the grid world does: its plain
+        # observation
+        pillar_hit = outcome == mdp.COLLISION and (
+            after in self.grid.obstacles or info["collision_with"] in self._mover_names
+        )
         obs = self._observe(after, None if flight.unstable or pillar_hit else flight.measured)
         self._last_obs = obs
         return obs.copy(), reward, terminated, truncated, info
@@ -313,6 +345,8 @@ class QuadNavEnv(gym.Env):
         d.ctrl[:] = self.scene.hover_ctrl
         gx, gy = cell_centre(self._goal, self.cell_size)
         d.mocap_pos[self.scene.goal_mocap] = (gx, gy, 0.0)
+        if self._movers is not None:
+            self._movers.place(d.mocap_pos, self._steps)
         self._xfrc[0] = self._wind_xy[0] + self._gust_xy[0]
         self._xfrc[1] = self._wind_xy[1] + self._gust_xy[1]
         self.controller.reset()
@@ -331,7 +365,8 @@ class QuadNavEnv(gym.Env):
         m, d = self.model, self.data
         step, command = mujoco.mj_step, self.controller.command
         qpos_list, qvel_list, ctrl, xfrc = self._qpos_list, self._qvel_list, d.ctrl, self._xfrc
-        hook, max_ticks = self._tick_hook, self.max_ticks
+        hook, max_ticks, min_ticks = self._tick_hook, self.max_ticks, self._min_ticks
+        movers, mocap_pos, dt = self._movers, d.mocap_pos, self.control_dt
         warn_before = sum(w.number for w in self._warnings)
         settle_p2, settle_v2 = SETTLE_POSITION**2, SETTLE_SPEED**2
         tilt_limit = math.sin(math.radians(MAX_TILT_DEG) / 2.0) ** 2
@@ -370,9 +405,11 @@ class QuadNavEnv(gym.Env):
                 ex * ex + ey * ey + ez * ez < settle_p2
                 and v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < settle_v2
             )
-            if (settled and not hold) or tick == max_ticks:
+            if (settled and not hold and tick >= min_ticks) or tick == max_ticks:
                 break
             ctrl[0], ctrl[1], ctrl[2], ctrl[3] = command(mx, my, mz, q, v, tx, ty, tz)
+            if movers is not None:
+                movers.move(mocap_pos, (tick + 1) * dt)
             if gusts is not None:
                 ux, uy = gusts[tick]
                 gx = gx * decay + ux
@@ -454,7 +491,7 @@ class QuadNavEnv(gym.Env):
     # ------------------------------------------------------------ outcome and observation
 
     def _outcome(
-        self, flight: Flight, before: Cell, off_grid: bool
+        self, flight: Flight, before: Cell, off_grid: bool, target: Cell
     ) -> tuple[str, Cell, str | None]:
         """The MDP outcome of a flight, the cell it reports and the name of the geom hit."""
         if flight.unstable:
@@ -462,6 +499,8 @@ class QuadNavEnv(gym.Env):
         if flight.contact is not None:
             other = flight.contact[1]
             name = self.scene.geom_name(other)
+            if other in self._mover_geoms:
+                return mdp.COLLISION, target, name
             pillar = self.scene.pillar_cells.get(other)
             return mdp.COLLISION, pillar or self._nearest_cell(flight.position), name
         if off_grid:
@@ -479,7 +518,7 @@ class QuadNavEnv(gym.Env):
 
     def _observe(self, cell: Cell, measured: tuple[float, float, float] | None) -> np.ndarray:
         """The cell's observation, its position terms overwritten with the measured position."""
-        obs = self._table[cell[1], cell[0]].copy()
+        obs = self.task.observe(cell, self._goal, self._steps)
         if measured is not None:
             u = measured[0] / self.cell_size - 0.5
             w = measured[1] / self.cell_size - 0.5

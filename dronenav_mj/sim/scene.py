@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from dronenav_mj.maps import Cell, GridMap, pillar_name
+from dronenav_mj.maps import Cell, GridMap, mover_name, pillar_name
 
 
 def _models_dir() -> Path:
@@ -97,6 +97,8 @@ class Scene:
     hover_qpos: np.ndarray
     hover_ctrl: np.ndarray
     names: dict[int, str] = field(default_factory=dict)
+    mover_mocaps: tuple[int, ...] = ()
+    """Mocap index of each mover's body (the map's mover order)."""
 
     def geom_name(self, geom: int) -> str:
         """Name of a geom id (its id as text when unnamed)."""
@@ -133,6 +135,7 @@ def build_spec(grid: GridMap, config: SceneConfig | None = None) -> mujoco.MjSpe
         material="floor",
     )
     _add_pillars(spec, grid, cfg)
+    _add_movers(spec, grid, cfg)
     _add_goal(spec, grid, cfg)
     _add_cameras(spec, span, cfg)
     _attach_drone(spec, grid, cfg)
@@ -154,6 +157,9 @@ def build_scene(grid: GridMap, config: SceneConfig | None = None) -> Scene:
     pillar_cells = {model.geom(pillar_name(c)).id: c for c in sorted(grid.obstacles)}
     names = {g: model.geom(g).name for g in range(model.ngeom)}
     goal_mocap = int(model.body_mocapid[model.body(GOAL_BODY).id])
+    movers = tuple(
+        int(model.body_mocapid[model.body(mover_name(i)).id]) for i in range(len(grid.movers))
+    )
     return Scene(
         model,
         grid,
@@ -165,6 +171,7 @@ def build_scene(grid: GridMap, config: SceneConfig | None = None) -> Scene:
         hover_qpos,
         hover_ctrl,
         names,
+        movers,
     )
 
 
@@ -210,6 +217,7 @@ def _add_assets(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
     floor.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor"
     floor.texrepeat = [1.0 / cfg.cell_size, 1.0 / cfg.cell_size]  # one checker square per cell
     spec.add_material(name="pillar", rgba=[0.55, 0.5, 0.45, 1.0])
+    spec.add_material(name="mover", rgba=[0.9, 0.55, 0.12, 1.0])
     spec.add_material(name="goal", rgba=[0.2, 0.8, 0.3, 0.5])
 
 
@@ -223,6 +231,21 @@ def _add_pillars(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
             size=[cfg.pillar_radius, half, 0.0],
             pos=[x, y, half],
             material="pillar",
+        )
+
+
+def _add_movers(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
+    """One mocap body per mover (moved by the physics env), a pillar of the static pillars' size."""
+    half = 0.5 * cfg.pillar_height  # type: ignore[operator]
+    for i, route in enumerate(grid.movers):
+        x, y = cell_centre(route[0], cfg.cell_size)
+        body = spec.worldbody.add_body(name=mover_name(i), mocap=True, pos=[x, y, 0.0])
+        body.add_geom(
+            name=mover_name(i),
+            type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[cfg.pillar_radius, half, 0.0],
+            pos=[0.0, 0.0, half],
+            material="mover",
         )
 
 
