@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import os
 import subprocess
 import sys
@@ -87,7 +88,9 @@ def test_reproduce_skips_sb3_trials_with_a_note_when_sb3_is_missing(
 ) -> None:
     from dronenav_mj.experiments.reproduce import PROFILES, build_trials, reproduce
 
+    installed = importlib.util.find_spec("stable_baselines3") is not None
     present = any(t.run["algo"] == "sb3-dqn" for t in build_trials(PROFILES["quick"]))
+    assert present == installed
     monkeypatch.setitem(
         sys.modules, "stable_baselines3", None
     )  # what an uninstalled one looks like
@@ -96,7 +99,6 @@ def test_reproduce_skips_sb3_trials_with_a_note_when_sb3_is_missing(
         reproduce("quick", tmp_path, interim=True)
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "skipping the SB3 DQN reference trials" in lines[0]
-    assert present or "stable_baselines3" not in sys.modules
 
 
 def test_make_vec_gives_the_batched_physics_env() -> None:
