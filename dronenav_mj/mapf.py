@@ -105,15 +105,22 @@ def at_time(path: Sequence[Cell], t: int) -> Cell | None:
 
 def first_conflict(paths: Sequence[Sequence[Cell]]) -> tuple[int, int, str, int] | None:
     """The earliest conflict (i, j, kind, t) between the paths, or None."""
+    found = conflicts(paths, 1)
+    return found[0] if found else None
+
+
+def conflicts(paths: Sequence[Sequence[Cell]], limit: int) -> list[tuple[int, int, str, int]]:
+    """The earliest conflict (i, j, kind, t) of up to `limit` pairs of drones, earliest first."""
     horizon = max(len(p) for p in paths)
+    found: dict[tuple[int, int], tuple[int, int, str, int]] = {}
     for t in range(1, horizon):
         before = [at_time(p, t - 1) for p in paths]
         after = [at_time(p, t) for p in paths]
-        hits = step_conflicts(before, after)
-        if hits:
-            i, j, kind = hits[0]
-            return i, j, kind, t
-    return None
+        for i, j, kind in step_conflicts(before, after):
+            found.setdefault((i, j), (i, j, kind, t))
+            if len(found) == limit:
+                return list(found.values())
+    return list(found.values())
 
 
 def count_conflicts(paths: Sequence[Sequence[Cell]]) -> int:
@@ -270,35 +277,57 @@ def cbs(
     root = tuple(root_paths)
     heap = [(_soc(root), count_conflicts(root), next(tie), root_cons, root)]
     expanded = 0
+    problem = (grid, starts, goals, dists, allow_wait)
     while heap:
         *_, cons, paths = heapq.heappop(heap)
-        conflict = first_conflict(paths)
-        if conflict is None:
+        found = conflicts(paths, LOOKAHEAD)
+        if not found:
             return Plan(tuple(tuple(p) for p in paths), "cbs", True, expanded)
         expanded += 1
         if expanded > max_nodes:
             break
-        i, j, kind, t = conflict
-        for agent in (i, j):
-            path = paths[agent]
-            if kind == VERTEX:
-                new = cons[agent].add(vertex=(path[t], t))
-            else:
-                new = cons[agent].add(edge=(path[t - 1], path[t], t))
-            others = frozenset(
-                (c, t) for m, p in enumerate(paths) if m != agent for t, c in enumerate(p)
-            )
-            replanned = space_time_astar(
-                grid, starts[agent], goals[agent], new, dists[agent], allow_wait, others
-            )
-            if replanned is None:
-                continue
-            child_cons = cons[:agent] + (new,) + cons[agent + 1 :]
-            child = paths[:agent] + (replanned,) + paths[agent + 1 :]
-            heapq.heappush(
-                heap, (_soc(child), count_conflicts(child), next(tie), child_cons, child)
-            )
+        # split on a cardinal conflict (both children cost more) when one of the first few is
+        cost = _soc(paths)
+        best: tuple[int, list] | None = None
+        for i, j, kind, t in found:
+            children = [_branch(problem, cons, paths, agent, kind, t) for agent in (i, j)]
+            rise = sum(c is None or _soc(c[1]) > cost for c in children)
+            if best is None or rise > best[0]:
+                best = (rise, children)
+            if rise == 2:
+                break
+        assert best is not None
+        for child in best[1]:
+            if child is not None:
+                child_cons, child_paths = child
+                key = (_soc(child_paths), count_conflicts(child_paths), next(tie))
+                heapq.heappush(heap, (*key, child_cons, child_paths))
     raise NoPlan(f"CBS found no plan within {max_nodes} nodes")
+
+
+LOOKAHEAD = 8
+"""Conflicts of a node that CBS tries (both children each) looking for a cardinal one."""
+
+
+def _branch(
+    problem: tuple, cons: tuple, paths: tuple, agent: int, kind: str, t: int
+) -> tuple[tuple, tuple] | None:
+    """The child that forbids `agent` its side of a conflict, replanned; None if it has no path."""
+    grid, starts, goals, dists, allow_wait = problem
+    path = paths[agent]
+    if kind == VERTEX:
+        new = cons[agent].add(vertex=(path[t], t))
+    else:
+        new = cons[agent].add(edge=(path[t - 1], path[t], t))
+    others = frozenset((c, u) for m, p in enumerate(paths) if m != agent for u, c in enumerate(p))
+    replanned = space_time_astar(
+        grid, starts[agent], goals[agent], new, dists[agent], allow_wait, others
+    )
+    if replanned is None:
+        return None
+    return cons[:agent] + (new,) + cons[agent + 1 :], paths[:agent] + (replanned,) + paths[
+        agent + 1 :
+    ]
 
 
 def _soc(paths: Sequence[Sequence[Cell]]) -> int:
