@@ -287,6 +287,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--camera", choices=["overview", "chase", "top"], default="overview", help="physics camera"
     )
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="env keys, e.g. airframe=cf2",
+    )
     p.add_argument("--size", type=_size, default=(640, 480), help="WxH")
     p.add_argument("--episodes", type=_positive_int, default=1, help="episodes to record")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the first episode")
@@ -636,6 +644,14 @@ def cmd_video(args: argparse.Namespace) -> int:
         raise UserError(f"{args.out}: output must end in .mp4 or .gif")
     if args.out.is_dir():
         raise UserError(f"{args.out}: is a directory")
+    env_kwargs = {}
+    if args.overrides:
+        from dronenav_mj.train import load_run_config, split_overrides
+
+        world = args.world or (load_run_config(args.run_dir).world if args.run_dir else "grid")
+        agent, reward, env_kwargs = split_overrides(args.overrides, world)
+        if agent or reward:
+            raise UserError(f"video --set takes env keys only, got {sorted({**agent, **reward})}")
     result = make_video(
         out=args.out,
         run_dir=args.run_dir,
@@ -651,6 +667,7 @@ def cmd_video(args: argparse.Namespace) -> int:
         fps=args.fps,
         progress=not args.no_progress,
         max_steps=args.max_steps,
+        env_kwargs=env_kwargs,
     )
     print(f"wrote {result['frames']} frames ({', '.join(result['outcomes'])}) -> {args.out}")
     return 0

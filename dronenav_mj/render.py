@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import math
 import os
+import queue
 import sys
+import threading
 import uuid
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -371,7 +373,11 @@ class VideoWriter:
 
     A GIF stores a run of identical frames as one frame shown for their summed duration (every
     GIF encoder does), so `stored_frames` can be below `frames`; the timeline is unchanged.
+    MP4 frames are encoded in a writer thread (ffmpeg runs while the caller renders the next
+    frames; the pipe write releases the GIL), at most `QUEUE_FRAMES` frames behind.
     """
+
+    QUEUE_FRAMES = 32
 
     def __init__(self, path: str | Path, fps: int, width: int, height: int) -> None:
         self.path = Path(path)
@@ -385,6 +391,9 @@ class VideoWriter:
         self.stored_frames = 0
         self._gif: list[Any] = []
         self._writer: Any = None
+        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(self.QUEUE_FRAMES)
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
         if self.kind == "mp4":
             import imageio.v2 as iio
 
@@ -397,10 +406,35 @@ class VideoWriter:
                     pixelformat="yuv420p",
                     macro_block_size=2,
                     ffmpeg_log_level="error",
+                    output_params=["-preset", "veryfast"],
                 )
             except BaseException:
                 self.tmp.unlink(missing_ok=True)
                 raise
+            self._thread = threading.Thread(target=self._encode, name="video-writer", daemon=True)
+            self._thread.start()
+
+    def _encode(self) -> None:
+        """The writer thread: frames from the queue into ffmpeg until None."""
+        while True:
+            frame = self._queue.get()
+            if frame is None:
+                return
+            if self._error is None:
+                try:
+                    self._writer.append_data(frame)
+                except BaseException as exc:  # reported by the next append or close
+                    self._error = exc
+
+    def _join(self) -> None:
+        """Wait for the writer thread to encode what is queued; re-raise its error."""
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
 
     def append(self, frame: np.ndarray) -> None:
         """Add one (height, width, 3) uint8 frame."""
@@ -409,8 +443,10 @@ class VideoWriter:
                 f"frame of shape {frame.shape} {frame.dtype}, "
                 f"expected ({self.height}, {self.width}, 3) uint8"
             )
+        if self._error is not None:
+            self._join()
         if self._writer is not None:
-            self._writer.append_data(frame)
+            self._queue.put(frame.copy())  # the renderer reuses its buffer
         else:
             from PIL import Image
 
@@ -430,6 +466,7 @@ class VideoWriter:
             raise ValueError(f"{self.path}: no frames to write")
         try:
             if self._writer is not None:
+                self._join()
                 self._writer.close()
                 self._writer = None
                 self.stored_frames = self.frames
@@ -455,6 +492,10 @@ class VideoWriter:
 
     def abort(self) -> None:
         """Drop the partial file."""
+        try:
+            self._join()
+        except BaseException:
+            pass
         if self._writer is not None:
             try:
                 self._writer.close()
@@ -643,6 +684,7 @@ def _resolve(
     start: Cell | None,
     goal: Cell | None,
     seed: int,
+    env_kwargs: dict[str, Any],
 ) -> tuple[Any, Callable[..., int], str, str]:
     """(env, policy function, label, world) for a run directory or a named policy."""
     from dronenav_mj.evaluate import agent_policy, astar_policy, random_policy
@@ -665,6 +707,7 @@ def _resolve(
             overrides.update(map=map_spec, start=start, goal=goal)
         elif start is not None or goal is not None:
             overrides.update(start=start or cfg.start, goal=goal or cfg.goal)
+        cfg.env = {**cfg.env, **env_kwargs}
         env = env_from_config(cfg, world=world, **overrides)
         if env.observation_space.shape[0] != agent.spec.obs_dim:
             env.close()
@@ -676,7 +719,7 @@ def _resolve(
     if policy not in ("astar", "random"):
         raise ValueError(f"unknown policy {policy!r} (choose from astar, random)")
     world = world or "grid"
-    env = make_env(world, map_spec or "paper10", start=start, goal=goal)
+    env = make_env(world, map_spec or "paper10", start=start, goal=goal, env_kwargs=env_kwargs)
     fn = astar_policy(env) if policy == "astar" else random_policy(seed)
     return env, fn, policy, world
 
@@ -696,10 +739,12 @@ def make_video(
     fps: int = 30,
     progress: bool = False,
     max_steps: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Record greedy episodes of a run's agent, the A* oracle or a random policy to MP4 or GIF.
 
-    `max_steps` cuts each episode after that many grid actions (outcome "cut")."""
+    `max_steps` cuts each episode after that many grid actions (outcome "cut"); `env_kwargs`
+    (`--set` env keys such as airframe) override the run's or the default env's."""
     from tqdm import tqdm
 
     from dronenav_mj.mdp import ACTION_NAMES
@@ -712,7 +757,9 @@ def make_video(
     if world == "physics":
         import_mujoco()
     run_path = Path(run_dir) if run_dir is not None else None
-    env, act, label, world = _resolve(run_path, policy, world, map_spec, start, goal, seed)
+    env, act, label, world = _resolve(
+        run_path, policy, world, map_spec, start, goal, seed, env_kwargs or {}
+    )
     hold = max(1, round(HOLD_SECONDS * fps))
     outcomes: list[str] = []
     times: list[float] = []

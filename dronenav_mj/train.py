@@ -33,6 +33,11 @@ PHYSICS_ENV_KEYS: dict[str, Any] = {
     "max_action_time": 2.0,
     "cell_size": 1.0,
     "altitude": 1.0,
+    "airframe": "quadrotor",
+    "physics_hz": 500,
+    "control_hz": 100,
+    "drag_xy": 0.0,
+    "drag_z": 0.0,
 }
 
 

@@ -157,7 +157,7 @@ def raw_mj_step_rate(num_envs: int, seconds: float, map: str = PHYSICS_MAP) -> t
     """Drone physics steps/s (wall, CPU) of bare mj_step on QuadNavVectorEnv(num_envs)'s models."""
     import mujoco
 
-    from dronenav_mj.envs.physics_vector import CONTROL_SUBSTEPS, QuadNavVectorEnv
+    from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
 
     env = QuadNavVectorEnv(num_envs, map)
     env.reset(seed=0)
@@ -167,13 +167,13 @@ def raw_mj_step_rate(num_envs: int, seconds: float, map: str = PHYSICS_MAP) -> t
         data.qvel[:] = 0.0
         data.ctrl[:] = np.tile(env.controller.hover_forces(), model.nu // 4)
     drones = sum(model.nu // 4 for model, _ in models)
-    ticks = 20
+    ticks, substeps = 20, env.substeps
 
     def run_chunk() -> int:
         for _ in range(ticks):
             for model, data in models:
-                mujoco.mj_step(model, data, CONTROL_SUBSTEPS)
-        return ticks * CONTROL_SUBSTEPS * drones
+                mujoco.mj_step(model, data, substeps)
+        return ticks * substeps * drones
 
     return _timed(run_chunk, seconds)
 

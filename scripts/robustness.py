@@ -9,7 +9,9 @@ the cells it trained on, but a disturbance can put the drone in cells it never v
 Each condition runs `--episodes` seeded episodes, the oracle on `--map`, a run on its own map;
 the table gives the success, collision and timeout rates, the minimum clearance to a pillar
 surface (drone centre) and the mean flight time of successful episodes. `--only TEXT` keeps
-the conditions whose name contains TEXT. Writes JSON with `--json FILE`.
+the conditions whose name contains TEXT. `--json FILE` writes {condition: {"success",
+"collision", "timeout", "unstable", "min_clearance", "flight_time", "wall_s"}} for the A*
+oracle, and each trained run's figures under the condition's "runs" key by run name.
 """
 
 from __future__ import annotations
@@ -107,7 +109,23 @@ def main() -> None:
                 flush=True,
             )
     if args.json is not None:
-        payload = {"map": args.map, "episodes": args.episodes, "seed": args.seed, "rows": rows}
+        payload: dict[str, dict[str, Any]] = {}
+        for row in rows:
+            figures = {
+                "success": row["success_rate"],
+                "collision": row["collision_rate"],
+                "timeout": row["timeout_rate"],
+                "unstable": row["unstable_rate"],
+                "min_clearance": row["min_clearance"],
+                "flight_time": row["flight_time_success"],
+                "wall_s": row["wall_s"],
+                "episodes": args.episodes,
+            }
+            entry = payload.setdefault(row["condition"], {})
+            if row["policy"] == "A* oracle":
+                entry.update(figures)
+            else:
+                entry.setdefault("runs", {})[row["policy"]] = figures
         text = json.dumps(payload, indent=2, default=lambda v: None)
         atomic_write_bytes(args.json, (text.replace("NaN", "null") + "\n").encode())
 

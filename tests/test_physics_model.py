@@ -132,7 +132,9 @@ def random_flight_state(rng: np.random.Generator) -> tuple[np.ndarray, ...]:
     return p, np.concatenate([p, q]), v, target
 
 
-@pytest.mark.parametrize("gains", [None, ControlGains(ki_xy=40.0, ki_z=40.0)])
+@pytest.mark.parametrize(
+    "gains", [None, ControlGains(ki_xy=40.0, ki_z=40.0, integral_zone_xy=1.0, integral_speed=2.0)]
+)
 def test_fast_law_matches_the_reference_law(paper_scene, gains) -> None:
     ctrl = QuadController(paper_scene.model, paper_scene.drone_body, gains)
     rng = np.random.default_rng(0)

@@ -52,7 +52,8 @@ def random_states(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
 
 @pytest.mark.parametrize("n", [3, 64])  # the scalar row path and the array path
 @pytest.mark.parametrize(
-    "gains", [None, ControlGains(max_acc_xy=0.0, ki_z=40.0), ControlGains(ki_xy=40.0)]
+    "gains",
+    [None, ControlGains(max_acc_xy=0.0, ki_z=40.0), ControlGains(ki_xy=40.0, integral_speed=1.0)],
 )
 def test_batch_controller_equals_the_scalar_law(gains: ControlGains | None, n: int) -> None:
     scene = build_scene(load_map("physics5"))
@@ -287,3 +288,21 @@ def test_disabled_autoreset_partial_reset_and_errors() -> None:
             QuadNavVectorEnv(**{"num_envs": 2, "map": "physics5", **bad})
     with pytest.raises(ValueError, match="render"):
         QuadNavVectorEnv(2, "physics5", render_mode="rgb_array")
+
+
+def test_cf2_drag_noise_and_peer_rates_replay_single_envs_exactly() -> None:
+    kw = {
+        "airframe": "cf2",
+        "physics_hz": 240,
+        "control_hz": 48,
+        "drag_xy": 5.56e-3,
+        "drag_z": 6.25e-3,
+        "sensor_noise": 0.01,
+        "gains": ControlGains(ki_xy=60.0),
+    }
+    vec = QuadNavVectorEnv(3, "physics5", worlds_per_model=2, **kw)
+    singles = [QuadNavEnv("physics5", **kw) for _ in range(3)]
+    assert vec.substeps == singles[0].substeps == 5
+    actions = np.random.default_rng(6).integers(0, 4, size=(8, 3))
+    replay(vec, singles, actions, seed=31)
+    assert np.abs(vec._integral).max() > 0  # the horizontal integrals took part

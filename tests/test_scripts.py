@@ -49,3 +49,5 @@ def test_script_runs_and_writes_json(tmp_path: Path, script: str) -> None:
     figures = json.loads(out.read_text())
     assert isinstance(figures, dict) and figures
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figures.json"]
+    if script == "robustness.py":  # {condition: figures} of the A* oracle
+        assert list(figures) == ["nominal"] and figures["nominal"]["success"] == 1.0

@@ -25,8 +25,10 @@ Disturbances, all off by default and drawn from the env's seeded `np_random`: `w
 horizontal force (N) in a random direction per episode, `gust` the stationary std (N) of an
 Ornstein–Uhlenbeck horizontal force (1 s correlation time, updated at 100 Hz), `mass_jitter`
 scales mass and inertia by independent factors uniform in [1 − j, 1 + j] per episode, and
-`sensor_noise` is the std (m) of the Gaussian position noise the controller and the observation
-see. Set `env._tick_hook = f` to have f(env) called after every controller tick.
+`sensor_noise` is the std (m) of the Gaussian noise of the position fix; the controller, the
+settle test and the observation read the position estimate of `sim.estimate` (the true
+position when there is no noise). Set `env._tick_hook = f` to have f(env) called after every
+controller tick.
 
 Movers (`mover:` lines) are mocap pillars of the static pillars' size that glide to their next
 cell over the first `sim.movers.MOVER_TIME` (0.9 s) of every action (see `sim.movers`); an
@@ -48,12 +50,14 @@ import numpy as np
 
 from dronenav_mj import mdp
 from dronenav_mj.maps import Cell, GridMap, mover_name
+from dronenav_mj.sim.airframe import DEFAULT_AIRFRAME, get_airframe
 from dronenav_mj.sim.control import ControlGains, QuadController
+from dronenav_mj.sim.estimate import filter_gain
 from dronenav_mj.sim.movers import MOVER_TIME, MoverTrack
-from dronenav_mj.sim.scene import SceneConfig, build_scene, cell_centre
+from dronenav_mj.sim.scene import build_scene, cell_centre, flight_config
 
 CONTROL_SUBSTEPS = 5
-"""Physics steps per controller tick (0.002 s × 5 = 100 Hz)."""
+"""Physics steps per controller tick at the default rates (500 Hz physics, 100 Hz control)."""
 SETTLE_POSITION = 0.05
 SETTLE_SPEED = 0.1
 MAX_TILT_DEG = 80.0
@@ -119,14 +123,19 @@ class QuadNavEnv(gym.Env):
         start: Cell | None = None,
         goal: Cell | None = None,
         *,
-        cell_size: float = 1.0,
-        altitude: float = 1.0,
+        cell_size: float | None = None,
+        altitude: float | None = None,
         max_action_time: float = 2.0,
         wind: float = 0.0,
         gust: float = 0.0,
         mass_jitter: float = 0.0,
         sensor_noise: float = 0.0,
         gains: ControlGains | None = None,
+        airframe: str = DEFAULT_AIRFRAME,
+        physics_hz: int = 500,
+        control_hz: int = 100,
+        drag_xy: float = 0.0,
+        drag_z: float = 0.0,
         render_width: int = 640,
         render_height: int = 480,
         render_camera: str = "overview",
@@ -141,6 +150,8 @@ class QuadNavEnv(gym.Env):
         self.mass_jitter = _check_scalar("mass_jitter", mass_jitter, upper=1.0)
         self.sensor_noise = _check_scalar("sensor_noise", sensor_noise)
         self.max_action_time = _check_scalar("max_action_time", max_action_time)
+        self.drag_xy = _check_scalar("drag_xy", drag_xy)
+        self.drag_z = _check_scalar("drag_z", drag_z)
         if gains is not None and not isinstance(gains, ControlGains):
             raise ValueError(f"gains must be a ControlGains, got {type(gains).__name__}")
         for name, value in (("render_width", render_width), ("render_height", render_height)):
@@ -167,13 +178,16 @@ class QuadNavEnv(gym.Env):
         self.action_space = self.task.action_space
         self.observation_space = self.task.observation_space
 
-        self.scene = build_scene(self.grid, SceneConfig(cell_size=cell_size, altitude=altitude))
+        config, self.substeps = flight_config(airframe, cell_size, altitude, physics_hz, control_hz)
+        self.airframe = config.airframe
+        self.physics_hz, self.control_hz = int(physics_hz), int(control_hz)
+        self.scene = build_scene(self.grid, config)
         self.cell_size = self.scene.config.cell_size
         self.altitude = self.scene.config.altitude
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         self.render_camera = _check_camera(self.model, render_camera)
-        self.control_dt = CONTROL_SUBSTEPS * self.model.opt.timestep
+        self.control_dt = self.substeps * self.model.opt.timestep
         self.max_ticks = max(1, round(self.max_action_time / self.control_dt))
         if self.max_action_time < self.control_dt:
             raise ValueError(
@@ -195,6 +209,7 @@ class QuadNavEnv(gym.Env):
             self.model.geom(mover_name(i)).id for i in range(len(self.grid.movers))
         )
         body = self.scene.drone_body
+        gains = gains or get_airframe(self.airframe).gains
         self.controller = QuadController(self.model, body, gains, self.control_dt)
         self._body = body
         self._mass0 = float(self.model.body_mass[body])
@@ -217,6 +232,9 @@ class QuadNavEnv(gym.Env):
         self._broken = False
         self._wind_xy = (0.0, 0.0)
         self._gust_xy = (0.0, 0.0)
+        self._filter_gain = filter_gain(self.sensor_noise, self.control_dt)
+        self._estimate = (0.0, 0.0, 0.0)
+        """The position estimate (sim.estimate) at the last controller tick."""
         self._last_obs = self.task.observe(self._cell, self._goal, 0)
         self._place(self._cell)
 
@@ -249,6 +267,7 @@ class QuadNavEnv(gym.Env):
         self._draw_episode()
         self._place(self._cell)
         measured = self._measure(self.data.qpos[:3].tolist())
+        self._estimate = measured
         obs = self._observe(self._cell, measured)
         info = {
             "cell": self._cell,
@@ -367,11 +386,17 @@ class QuadNavEnv(gym.Env):
         qpos_list, qvel_list, ctrl, xfrc = self._qpos_list, self._qvel_list, d.ctrl, self._xfrc
         hook, max_ticks, min_ticks = self._tick_hook, self.max_ticks, self._min_ticks
         movers, mocap_pos, dt = self._movers, d.mocap_pos, self.control_dt
+        substeps = self.substeps
         warn_before = sum(w.number for w in self._warnings)
         settle_p2, settle_v2 = SETTLE_POSITION**2, SETTLE_SPEED**2
         tilt_limit = math.sin(math.radians(MAX_TILT_DEG) / 2.0) ** 2
         noise = self._noise(max_ticks + 1)
         gusts = self._gust_noise(max_ticks)
+        gain, half_dt = self._filter_gain, 0.5 * self.control_dt
+        drag_xy, drag_dz = self.drag_xy, self.drag_z - self.drag_xy
+        drag = bool(drag_xy or drag_dz)
+        hx, hy, hz = self._estimate
+        lvx = lvy = lvz = 0.0
         gx, gy = self._gust_xy
         wind_x, wind_y = self._wind_xy
         decay = 1.0 - self.control_dt / GUST_TIME
@@ -384,14 +409,22 @@ class QuadNavEnv(gym.Env):
         while True:
             q = qpos_list()
             v = qvel_list()
-            px, py, pz, _, qx, qy, _ = q
+            px, py, pz, qw, qx, qy, qz = q
             xs_append(px)
             ys_append(py)
             if noise is None:
                 mx, my, mz = px, py, pz
-            else:
+            else:  # the position estimate (sim.estimate): odometry, then the noisy fix
                 nx, ny, nz = noise[tick]
-                mx, my, mz = px + nx, py + ny, pz + nz
+                if tick:
+                    hx += half_dt * (v[0] + lvx)
+                    hy += half_dt * (v[1] + lvy)
+                    hz += half_dt * (v[2] + lvz)
+                hx += gain * (px + nx - hx)
+                hy += gain * (py + ny - hy)
+                hz += gain * (pz + nz - hz)
+                mx, my, mz = hx, hy, hz
+                lvx, lvy, lvz = v[0], v[1], v[2]
             if d.ncon:
                 contact = self._drone_contact()
                 if contact is not None:
@@ -414,13 +447,22 @@ class QuadNavEnv(gym.Env):
                 ux, uy = gusts[tick]
                 gx = gx * decay + ux
                 gy = gy * decay + uy
+            if drag:  # linear body drag −R·D·Rᵀ·v = −d_xy·v − (d_z − d_xy)·(b3·v)·b3
+                b3x, b3y = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx)
+                b3z = 1.0 - 2.0 * (qx * qx + qy * qy)
+                along = drag_dz * (b3x * v[0] + b3y * v[1] + b3z * v[2])
+                xfrc[0] = wind_x + gx - (drag_xy * v[0] + along * b3x)
+                xfrc[1] = wind_y + gy - (drag_xy * v[1] + along * b3y)
+                xfrc[2] = -(drag_xy * v[2] + along * b3z)
+            elif gusts is not None:
                 xfrc[0] = wind_x + gx
                 xfrc[1] = wind_y + gy
-            step(m, d, CONTROL_SUBSTEPS)
+            step(m, d, substeps)
             tick += 1
             if hook is not None:
                 hook(self)
         self._gust_xy = (gx, gy)
+        self._estimate = (mx, my, mz)
         unstable = (
             tilted
             or sum(w.number for w in self._warnings) > warn_before
@@ -528,7 +570,7 @@ class QuadNavEnv(gym.Env):
     def _flight_info(self, flight: Flight, collision_with: str | None) -> dict[str, Any]:
         return {
             "sim_time": float(self.data.time),
-            "physics_steps": flight.ticks * CONTROL_SUBSTEPS,
+            "physics_steps": flight.ticks * self.substeps,
             "action_time": flight.ticks * self.control_dt,
             "tracking_error": flight.tracking_error,
             "settled": flight.settled,

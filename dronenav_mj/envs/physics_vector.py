@@ -11,7 +11,8 @@ in the last bits (about 1e-15, from the contact solver), and no output of that s
 
 **Stepping.** A vector step gives every copy its grid action at once and runs the 100 Hz loop:
 one array pass of the controller for all flying drones, then `mj_step(..., nstep=5)` on each
-batch model that holds one. A copy's action ends, exactly as in QuadNavEnv, when it has settled,
+batch model that holds one, the models split over `threads` threads (MuJoCo releases the GIL;
+there are at least as many models as threads, so B = 8 on 2 cores is 2 models of 4 worlds). A copy's action ends, exactly as in QuadNavEnv, when it has settled,
 touched something, tilted past 80° or reached `max_action_time`; from then on it must not fly, so
 its state (qpos, qvel, warm start, controller integral, gust) is saved and it leaves the stepped
 slots: the copies still flying are packed into the lowest slots (a slot is only a place to
@@ -58,6 +59,8 @@ from __future__ import annotations
 
 import copy
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -70,7 +73,6 @@ from gymnasium.vector.utils import batch_space
 from dronenav_mj import mdp
 from dronenav_mj.envs.physics import (
     CLEARANCE_WINDOW,
-    CONTROL_SUBSTEPS,
     GUST_TIME,
     MAX_TILT_DEG,
     SETTLE_POSITION,
@@ -86,10 +88,12 @@ from dronenav_mj.envs.vector_info import (
     snapshot,
 )
 from dronenav_mj.maps import Cell, GridMap
+from dronenav_mj.sim.airframe import DEFAULT_AIRFRAME, get_airframe
 from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.batch_scene import MAX_WORLDS, BatchScene, build_batch_scene
 from dronenav_mj.sim.control import ControlGains
-from dronenav_mj.sim.scene import SceneConfig, cell_centre
+from dronenav_mj.sim.estimate import filter_gain
+from dronenav_mj.sim.scene import cell_centre, flight_config
 
 DEFAULT_WORLDS_PER_MODEL = 8
 """mj_step's cost per drone grows with the worlds in a model (site transmissions are O(nu·nv)),
@@ -149,8 +153,8 @@ class QuadNavVectorEnv(VectorEnv):
         start: Cell | None = None,
         goal: Cell | None = None,
         *,
-        cell_size: float = 1.0,
-        altitude: float = 1.0,
+        cell_size: float | None = None,
+        altitude: float | None = None,
         max_action_time: float = 2.0,
         wind: float = 0.0,
         gust: float = 0.0,
@@ -159,7 +163,13 @@ class QuadNavVectorEnv(VectorEnv):
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         exclude_pairs: list[tuple[Cell, Cell]] | None = None,
         gains: ControlGains | None = None,
+        airframe: str = DEFAULT_AIRFRAME,
+        physics_hz: int = 500,
+        control_hz: int = 100,
+        drag_xy: float = 0.0,
+        drag_z: float = 0.0,
         worlds_per_model: int = DEFAULT_WORLDS_PER_MODEL,
+        threads: int | None = None,
         render_mode: str | None = None,
     ) -> None:
         for name, value, upper in (
@@ -178,6 +188,8 @@ class QuadNavVectorEnv(VectorEnv):
         self.mass_jitter = _check_scalar("mass_jitter", mass_jitter, upper=1.0)
         self.sensor_noise = _check_scalar("sensor_noise", sensor_noise)
         self.max_action_time = _check_scalar("max_action_time", max_action_time)
+        self.drag_xy = _check_scalar("drag_xy", drag_xy)
+        self.drag_z = _check_scalar("drag_z", drag_z)
         if gains is not None and not isinstance(gains, ControlGains):
             raise ValueError(f"gains must be a ControlGains, got {type(gains).__name__}")
         self.task = mdp.NavTask(
@@ -202,10 +214,20 @@ class QuadNavVectorEnv(VectorEnv):
         self.single_observation_space = self.task.observation_space
         self.observation_space = batch_space(self.single_observation_space, b)
 
-        # the copies are spread evenly over the fewest models of at most worlds_per_model worlds
-        n_models = -(-b // int(worlds_per_model))
+        if threads is None:
+            threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+            raise ValueError(f"threads must be a positive integer, got {threads!r}")
+        # the copies are spread evenly over the fewest models of at most worlds_per_model worlds,
+        # and over at least one model per thread
+        n_models = max(-(-b // int(worlds_per_model)), min(int(threads), b))
         self.worlds_per_model = k = -(-b // n_models)
-        cfg = SceneConfig(cell_size=cell_size, altitude=altitude)
+        self.threads = min(int(threads), n_models)
+        self._pool = ThreadPoolExecutor(self.threads - 1) if self.threads > 1 else None
+        """Worker threads stepping models beside the main thread (mj_step releases the GIL)."""
+        cfg, self.substeps = flight_config(airframe, cell_size, altitude, physics_hz, control_hz)
+        self.airframe = cfg.airframe
+        self.physics_hz, self.control_hz = int(physics_hz), int(control_hz)
         self.scene: BatchScene = build_batch_scene(self.grid, k, cfg)
         self.cell_size = cfg.cell_size
         self.altitude = cfg.altitude
@@ -213,16 +235,21 @@ class QuadNavVectorEnv(VectorEnv):
         model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         self._models = [self.scene.model] + [copy.deepcopy(model) for _ in range(n_models - 1)]
         self._slots = [_Slots(m, k) for m in self._models]
-        self.control_dt = CONTROL_SUBSTEPS * model.opt.timestep
+        self.control_dt = self.substeps * model.opt.timestep
         if self.max_action_time < self.control_dt:
             raise ValueError(
                 f"max_action_time must be at least one controller tick ({self.control_dt} s), "
                 f"got {max_action_time!r}"
             )
         self.max_ticks = max(1, round(self.max_action_time / self.control_dt))
+        self._filter_gain = filter_gain(self.sensor_noise, self.control_dt)
+        self._half_dt = 0.5 * self.control_dt
         single = self.scene.single
         self.controller = BatchQuadController(
-            single.model, single.drone_body, gains, self.control_dt
+            single.model,
+            single.drone_body,
+            gains or get_airframe(cfg.airframe).gains,
+            self.control_dt,
         )
         self._mass0 = float(single.model.body_mass[single.drone_body])
         self._inertia0 = single.model.body_inertia[single.drone_body].copy()
@@ -247,6 +274,8 @@ class QuadNavVectorEnv(VectorEnv):
         self._qvel = np.zeros((b, 6))
         self._warm = np.zeros((b, 6))
         self._integral = np.zeros((b, 3))
+        self._estimate = np.zeros((b, 3))
+        """Each copy's position estimate (sim.estimate) at its last controller tick."""
         self._wind = np.zeros((b, 2))
         self._gust = np.zeros((b, 2))
         self._mass = np.full(b, self._mass0)
@@ -265,7 +294,7 @@ class QuadNavVectorEnv(VectorEnv):
     # ------------------------------------------------------------ public state
 
     _STATE_ARRAYS = (
-        "_qpos", "_qvel", "_warm", "_integral", "_wind", "_gust", "_mass", "_inertia",
+        "_qpos", "_qvel", "_warm", "_integral", "_estimate", "_wind", "_gust", "_mass", "_inertia",
         "_physics_steps", "_steps", "_needs_reset",
     )  # fmt: skip
 
@@ -427,6 +456,7 @@ class QuadNavVectorEnv(VectorEnv):
             if self.sensor_noise:
                 noise = rng.normal(0.0, self.sensor_noise, size=3).tolist()
                 pos = [pos[0] + noise[0], pos[1] + noise[1], pos[2] + noise[2]]
+            self._estimate[i] = pos
             rows.append(self._observe(i, cell, pos))
         self._probe_contacts(idx)
         return np.array(rows, dtype=np.float32).reshape(len(rows), -1)
@@ -518,7 +548,7 @@ class QuadNavVectorEnv(VectorEnv):
             target[j] = (tx, ty, self.altitude)
             befores.append(before)
         flight = self._fly(fly, target, hold)
-        self._physics_steps[fly] += flight["ticks"] * CONTROL_SUBSTEPS
+        self._physics_steps[fly] += flight["ticks"] * self.substeps
         sim_time = self._sim_time(self._physics_steps[fly])
         cfg = self.task.reward
         for j, i in enumerate(fly.tolist()):
@@ -553,7 +583,7 @@ class QuadNavVectorEnv(VectorEnv):
             ticks = int(flight["ticks"][j])
             row = {
                 **step_info,
-                "physics_steps": ticks * CONTROL_SUBSTEPS,
+                "physics_steps": ticks * self.substeps,
                 "action_time": ticks * self.control_dt,
                 "tracking_error": math.sqrt((tx - px) ** 2 + (ty - py) ** 2 + (tz - pz) ** 2),
                 "settled": bool(flight["settled"][j]),
@@ -600,6 +630,8 @@ class QuadNavVectorEnv(VectorEnv):
         }
         if noise is not None:
             work["noise"] = noise
+            work["estimate"] = self._estimate[copies]
+            work["last_v"] = np.zeros((n0, 3))
         if gusts is not None:
             work["gusts"] = gusts
         work["xy"] = np.zeros((n0, t_max + 1, 2))  # path of each slot's drone, for min_clearance
@@ -628,7 +660,7 @@ class QuadNavVectorEnv(VectorEnv):
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             while True:
                 q, v = self._gather(n)
-                m = self._measure(q, work, tick)
+                m = self._measure(q, v, work, tick)
                 work["xy"][:n, tick] = q[:, :2]
                 hits = fresh if tick == 0 else self._all_contacts(n)
                 # squared norms summed left to right, as QuadNavEnv's `ex * ex + ey * ey + ...`
@@ -660,19 +692,22 @@ class QuadNavVectorEnv(VectorEnv):
                         break
                     self._compact(done, work, broken)
                     q, v = self._gather(n)
-                    m = self._measure(q, work, tick)
+                    m = work["estimate"][:n] if "noise" in work else q[:, :3]
                 forces = controller.command(m, q, v, work["target"][:n], work["integral"][:n])
                 if gusts is not None:
                     g = work["gust"][:n]
                     g *= decay
                     g += work["gusts"][:n, tick]
-                force_xy = work["wind"][:n] + work["gust"][:n] if gusts is not None else None
+                force = self._external_force(q, v, work, n, gusts is not None)
+                used = -(-n // k)
                 for c, lo in enumerate(range(0, n, k)):
                     slots, hi = self._slots[c], min(n, lo + k)
                     slots.ctrl[: hi - lo] = forces[:, lo:hi].T
-                    if force_xy is not None:
-                        slots.xfrc[: hi - lo, :2] = force_xy[lo:hi]
-                    mujoco.mj_step(slots.model, slots.data, CONTROL_SUBSTEPS)
+                    if force is not None:
+                        slots.xfrc[: hi - lo, : force.shape[1]] = force[lo:hi]
+                self._step_models(used)
+                for c, lo in enumerate(range(0, n, k)):
+                    slots, hi = self._slots[c], min(n, lo + k)
                     warnings = slots.warnings.tobytes()
                     if warnings != slots.warned:  # a warning: charge the copies that went bad
                         slots.warned = warnings
@@ -681,11 +716,61 @@ class QuadNavVectorEnv(VectorEnv):
                 tick += 1
         return out
 
-    def _measure(self, q: np.ndarray, work: dict, tick: int) -> np.ndarray:
-        """Positions the controller and the observation see (true position plus sensor noise)."""
+    def _step_models(self, used: int) -> None:
+        """One controller tick of physics on models 0..used-1, split over the threads."""
+        slots, substeps = self._slots[:used], self.substeps
+        share = -(-used // self.threads)
+        if self._pool is None or used <= share:
+            _step_all(slots, substeps)
+            return
+        futures = [
+            self._pool.submit(_step_all, slots[lo : lo + share], substeps)
+            for lo in range(share, used, share)
+        ]
+        _step_all(slots[:share], substeps)
+        for future in futures:
+            future.result()
+
+    def _external_force(
+        self, q: np.ndarray, v: np.ndarray, work: dict, n: int, gusty: bool
+    ) -> np.ndarray | None:
+        """Wind, gust and body drag on slots 0..n-1 as QuadNavEnv._fly computes them: (n, 2) or
+        (n, 3) with drag; None when nothing changes between ticks."""
+        drag_xy, drag_dz = self.drag_xy, self.drag_z - self.drag_xy
+        if not (drag_xy or drag_dz):
+            return work["wind"][:n] + work["gust"][:n] if gusty else None
+        qw, qx, qy, qz = q[:, 3], q[:, 4], q[:, 5], q[:, 6]
+        b3 = np.empty((n, 3))
+        b3[:, 0] = 2.0 * (qx * qz + qw * qy)
+        b3[:, 1] = 2.0 * (qy * qz - qw * qx)
+        b3[:, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
+        lin = v[:, :3]
+        along = b3[:, 0] * lin[:, 0] + b3[:, 1] * lin[:, 1] + b3[:, 2] * lin[:, 2]
+        along *= drag_dz
+        drag = drag_xy * lin + along[:, None] * b3
+        force = np.empty((n, 3))
+        force[:, :2] = work["wind"][:n] + work["gust"][:n]
+        force[:, :2] -= drag[:, :2]
+        force[:, 2] = -drag[:, 2]
+        return force
+
+    def _measure(self, q: np.ndarray, v: np.ndarray, work: dict, tick: int) -> np.ndarray:
+        """Positions the controller and the observation see: the estimate of `sim.estimate`
+        (QuadNavEnv._fly's operations in its order), the true position without sensor noise."""
         if "noise" not in work:
             return q[:, :3]
-        return q[:, :3] + work["noise"][: q.shape[0], tick]
+        n = q.shape[0]
+        est, last_v = work["estimate"][:n], work["last_v"][:n]
+        if tick:
+            step = v[:, :3] + last_v
+            step *= self._half_dt
+            est += step
+        fix = q[:, :3] + work["noise"][:n, tick]
+        fix -= est
+        fix *= self._filter_gain
+        est += fix
+        last_v[:] = v[:, :3]
+        return est
 
     def _load(self, copies: np.ndarray) -> None:
         """Copies' saved states into slots 0..n-1; the rest of the stepped models parked."""
@@ -759,6 +844,8 @@ class QuadNavVectorEnv(VectorEnv):
         self._qvel[copies] = v[idx]
         self._warm[copies] = [self._slots[p // k].warm[p % k] for p in idx.tolist()]
         self._integral[copies] = work["integral"][idx]
+        if "estimate" in work:
+            self._estimate[copies] = work["estimate"][idx]
         self._gust[copies] = work["gust"][idx]
 
     def _compact(self, done: np.ndarray, work: dict, broken: np.ndarray) -> None:
@@ -924,7 +1011,10 @@ class QuadNavVectorEnv(VectorEnv):
         return info
 
     def close_extras(self, **kwargs: Any) -> None:
-        """Nothing to release beyond what garbage collection frees."""
+        """Stop the stepping threads."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
     def __repr__(self) -> str:
         return (
@@ -933,6 +1023,12 @@ class QuadNavVectorEnv(VectorEnv):
             f"start_goal={self.task.start_goal!r}, autoreset_mode={self.autoreset_mode.value}, "
             f"models={len(self._models)}x{self.worlds_per_model} worlds)"
         )
+
+
+def _step_all(slots: list[_Slots], substeps: int) -> None:
+    """mj_step each model's data `substeps` times (releases the GIL while MuJoCo runs)."""
+    for s in slots:
+        mujoco.mj_step(s.model, s.data, substeps)
 
 
 def _bad_rows(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:

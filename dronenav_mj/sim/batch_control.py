@@ -51,7 +51,7 @@ class BatchQuadController:
         # scalars as 0-d arrays: numpy combines those with arrays faster than Python floats
         c = np.asarray
         self._km = c(k.km)
-        self._zone = c(k.zone)
+        self._vzone = c(k.vzone)
         self._amax_z, self._neg_amax_z = c(k.amax_z), c(-k.amax_z)
         self._fmax_xy, self._fmax_xy2 = c(k.fmax_xy), c(k.fmax_xy2)
         # the branch-free horizontal clip needs fmax / sqrt(fmax²) to be exactly 1
@@ -63,6 +63,7 @@ class BatchQuadController:
             "ki": np.array([k.ki_dt_xy, k.ki_dt_xy, k.ki_dt_z]),
             "imax": np.array([k.imax_xy, k.imax_xy, k.imax_z]),
             "neg_imax": np.array([-k.imax_xy, -k.imax_xy, -k.imax_z]),
+            "zone": np.array([k.zone_xy, k.zone_xy, k.zone]),
             "km": np.array([k.km, k.km]),
             "kr": np.array(k.kr),
             "kw": np.array(k.kw),
@@ -122,10 +123,11 @@ class BatchQuadController:
         i_new = e * c["ki"]
         i_new += acc_i
         np.minimum(np.maximum(i_new, c["neg_imax"], out=i_new), c["imax"], out=i_new)
-        np.copyto(acc_i, i_new, where=np.abs(e) < self._zone)
+        near = np.abs(e) < c["zone"]
+        near[:2] &= np.abs(v[:2]) < self._vzone
+        np.copyto(acc_i, i_new, where=near)
         f = np.multiply(e, c["kp"], out=e)  # rows kp_xy·ex, kp_xy·ey, kp_z·ez
         f -= v[:3] * c["kd"]  # rows fx, fy (force per thrust unit) and the PD part of az
-        f[:2] += c["km"] * acc_i[:2]
         az = f[2]
         az += acc_i[2]
         np.minimum(np.maximum(az, self._neg_amax_z, out=az), self._amax_z, out=az)
@@ -143,6 +145,7 @@ class BatchQuadController:
             scale = self._fmax_xy / np.sqrt(h2[big])
             fx[big] *= scale
             fy[big] *= scale
+        f[:2] += c["km"] * acc_i[:2]  # the integrals act beyond the clip
         # current attitude R from the unit quaternion: products yy xx xx zz zz yy xy yz xz wz wx wy
         prod = q.take(_QA, axis=0)
         twice = q.take(_QB, axis=0)

@@ -23,7 +23,15 @@ import mujoco
 import numpy as np
 
 from dronenav_mj.maps import GridMap
-from dronenav_mj.sim.scene import FLOOR, GOAL_BODY, Scene, SceneConfig, build_scene, build_spec
+from dronenav_mj.sim.scene import (
+    FLOOR,
+    GOAL_BODY,
+    Scene,
+    SceneConfig,
+    build_scene,
+    build_spec,
+    drone_body_name,
+)
 
 MAX_WORLDS = 31
 """Worlds per model: one collision bit each (contype/conaffinity are 32-bit masks)."""
@@ -73,7 +81,7 @@ def _world_spec(
         child.delete(element)
     child.delete(child.body(GOAL_BODY))
     bit = 1 << w
-    drone_body = child.body("drone/quadrotor")
+    drone_body = child.body(drone_body_name(cfg.airframe))
     for geom in list(child.geoms):
         if geom.contype == 0 and geom.conaffinity == 0:
             child.delete(geom)
@@ -95,7 +103,8 @@ def _world_spec(
 
 def _index(model: mujoco.MjModel, worlds: int, single: Scene) -> BatchScene:
     """Ids of the compiled batch model, after checking its layout and that it copies `single`."""
-    bodies = np.array([model.body(f"w{w}/drone/quadrotor").id for w in range(worlds)])
+    name = drone_body_name(single.config.airframe)
+    bodies = np.array([model.body(f"w{w}/{name}").id for w in range(worlds)])
     sm = single.model
     sb = single.drone_body
     for w, body in enumerate(bodies):

@@ -2,9 +2,11 @@
 
 The law (`reference_command` states it in plain numpy, one drone, one tick):
 
-1. position loop, per axis: a = kp·(target − p) − kd·v + i, where the integral i integrates
-   ki·e·dt only while |e| < `integral_zone` and is clipped to ±`max_integral_acc` (anti-windup);
-   a_z is clipped to ±`max_acc_z`, the horizontal part to the norm `max_acc_xy`;
+1. position loop, per axis, error e = target − p: a PD term kp·e − kd·v plus an integral i
+   that integrates ki·e·dt only near the target (anti-windup: |e| below `integral_zone`, and
+   for x and y the speed below `integral_speed`) and is clipped to ±`max_integral_acc(_xy)`;
+   a_z = clip(PD_z + i_z, ±`max_acc_z`); (a_x, a_y) = the horizontal PD clipped to the norm
+   `max_acc_xy`, plus (i_x, i_y), so that the integrals hold a steady force beyond the clip;
 2. force F = m·(a + g·ẑ); collective thrust F·b3 (b3 the body z axis);
 3. desired attitude Rd = [b2 × b3, b2, b3] with b3 = F/|F| and b2 = b3 × x̂ / |b3 × x̂| (yaw 0);
 4. torques τ = J·(−kr·e_R − kw·ω) with the SO(3) error e_R = ½·vee(Rdᵀ R − Rᵀ Rd);
@@ -69,7 +71,11 @@ class ControlGains:
     ki_z: float = 5.0
     """Altitude integral gain (1/s³): cancels an unknown mass."""
     integral_zone: float = 0.15
-    """An axis integrates only while its position error is below this (m): anti-windup."""
+    """The altitude integrates only while its error is below this (m): anti-windup."""
+    integral_zone_xy: float = 0.2
+    """A horizontal axis integrates only while its error is below this (m) ..."""
+    integral_speed: float = 0.3
+    """... and its speed below this (m/s): no integration while a move is under way."""
     max_integral_acc: float = 3.0
     """Clip of the altitude integral (m/s²)."""
     max_integral_acc_xy: float = 5.0
@@ -109,6 +115,8 @@ class FoldedGains(NamedTuple):
     ki_dt_xy: float
     ki_dt_z: float
     zone: float
+    zone_xy: float
+    vzone: float
     imax_xy: float
     imax_z: float
     fmax_xy: float
@@ -144,6 +152,8 @@ def fold_gains(
         ki_dt_xy=g.ki_xy * dt,
         ki_dt_z=g.ki_z * dt,
         zone=g.integral_zone,
+        zone_xy=g.integral_zone_xy,
+        vzone=g.integral_speed,
         imax_xy=g.max_integral_acc_xy,
         imax_z=g.max_integral_acc,
         fmax_xy=fmax_xy,
@@ -240,6 +250,7 @@ class QuadController:
         kw_x, kw_y, kw_z = k.kw
         km, kp_xy, kd_xy, kp_z, kd_z = k.km, k.kp_xy, k.kd_xy, k.kp_z, k.kd_z
         ki_xy, ki_z, zone, imax_xy, imax_z = k.ki_dt_xy, k.ki_dt_z, k.zone, k.imax_xy, k.imax_z
+        zone_xy, vzone = k.zone_xy, k.vzone
         fmax_xy2, fmax_xy, amax_z, grav = k.fmax_xy2, k.fmax_xy, k.amax_z, k.gravity
         lo0, lo1, lo2, lo3 = self.ctrl_low
         hi0, hi1, hi2, hi3 = self.ctrl_high
@@ -260,28 +271,31 @@ class QuadController:
         ) -> tuple[float, float, float, float, float, float, float]:
             _, _, _, qw, qx, qy, qz = qpos
             vx, vy, vz, wx, wy, wz = qvel
-            # position loop: PD plus integrals that run only near the target (anti-windup)
+            # position loop: PD plus integrals that run only near the target (anti-windup), the
+            # horizontal ones only while the drone is slow there too
             ex, ey, ez = tx - px, ty - py, tz - pz
             if -zone < ez < zone:
                 iz += ki_z * ez
                 iz = imax_z if iz > imax_z else -imax_z if iz < -imax_z else iz
-            if -zone < ex < zone:
+            if -zone_xy < ex < zone_xy and -vzone < vx < vzone:
                 ix += ki_xy * ex
                 ix = imax_xy if ix > imax_xy else -imax_xy if ix < -imax_xy else ix
-            if -zone < ey < zone:
+            if -zone_xy < ey < zone_xy and -vzone < vy < vzone:
                 iy += ki_xy * ey
                 iy = imax_xy if iy > imax_xy else -imax_xy if iy < -imax_xy else iy
             az = kp_z * ez - kd_z * vz + iz
             az = amax_z if az > amax_z else -amax_z if az < -amax_z else az
             # force per motor-thrust unit (mass and mixer scale folded in), horizontal part clipped
-            fx = kp_xy * ex - kd_xy * vx + km * ix
-            fy = kp_xy * ey - kd_xy * vy + km * iy
+            fx = kp_xy * ex - kd_xy * vx
+            fy = kp_xy * ey - kd_xy * vy
             fz = km * (az + grav)
             h2 = fx * fx + fy * fy
             if h2 > fmax_xy2:
                 s = fmax_xy / sqrt(h2)
                 fx *= s
                 fy *= s
+            fx += km * ix  # the integrals act beyond the clip: they hold a steady force
+            fy += km * iy
             # current attitude R = [r0 r1 r2] from the unit quaternion
             x2, y2, z2 = qx + qx, qy + qy, qz + qz
             xx, yy, zz = qx * x2, qy * y2, qz * z2
@@ -338,15 +352,18 @@ def reference_command(
     ki = np.array([g.ki_xy, g.ki_xy, g.ki_z])
     imax = np.array([g.max_integral_acc_xy, g.max_integral_acc_xy, g.max_integral_acc])
     integral = np.array(integral, dtype=np.float64)
-    near = np.abs(e) < g.integral_zone
+    v = np.asarray(qvel[:3], dtype=np.float64)
+    zone = np.array([g.integral_zone_xy, g.integral_zone_xy, g.integral_zone])
+    slow = np.array([abs(v[0]) < g.integral_speed, abs(v[1]) < g.integral_speed, True])
+    near = (np.abs(e) < zone) & slow
     integral[near] = np.clip(integral + ki * e * ctrl.dt, -imax, imax)[near]
     kp = np.array([g.kp_xy, g.kp_xy, g.kp_z])
     kd = np.array([g.kd_xy, g.kd_xy, g.kd_z])
-    acc = kp * e - kd * np.asarray(qvel[:3]) + integral
-    acc[2] = np.clip(acc[2], -g.max_acc_z, g.max_acc_z)
-    h = np.linalg.norm(acc[:2])
-    if h > g.max_acc_xy:
-        acc[:2] *= g.max_acc_xy / h
+    pd = kp * e - kd * v
+    acc = np.empty(3)
+    acc[2] = np.clip(pd[2] + integral[2], -g.max_acc_z, g.max_acc_z)
+    h = np.linalg.norm(pd[:2])
+    acc[:2] = pd[:2] * (g.max_acc_xy / h if h > g.max_acc_xy else 1.0) + integral[:2]
     force = ctrl.mass * (acc + [0.0, 0.0, ctrl.gravity])
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, np.asarray(qpos[3:7], dtype=np.float64))

@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from dronenav_mj.maps import Cell, GridMap, mover_name, pillar_name
+from dronenav_mj.sim.airframe import DEFAULT_AIRFRAME, get_airframe
 
 
 def _models_dir() -> Path:
@@ -35,21 +36,24 @@ FLOOR = "floor"
 
 @dataclass(frozen=True)
 class SceneConfig:
-    """Geometry of the physics world; None radius/height mean 0.3·cell and altitude + 1 m."""
+    """Geometry of the physics world; None radius/height mean 0.3·cell and altitude + one cell."""
 
     cell_size: float = 1.0
     altitude: float = 1.0
     pillar_radius: float | None = None
     pillar_height: float | None = None
     timestep: float = 0.002
+    airframe: str = DEFAULT_AIRFRAME
+    """The drone (`sim.airframe.AIRFRAMES`)."""
 
     def __post_init__(self) -> None:
+        get_airframe(self.airframe)
         for name in ("cell_size", "altitude", "timestep"):
             _check_positive(name, getattr(self, name))
         if self.pillar_radius is None:
             object.__setattr__(self, "pillar_radius", 0.3 * self.cell_size)
         if self.pillar_height is None:
-            object.__setattr__(self, "pillar_height", self.altitude + 1.0)
+            object.__setattr__(self, "pillar_height", self.altitude + self.cell_size)
         _check_positive("pillar_radius", self.pillar_radius)
         _check_positive("pillar_height", self.pillar_height)
         if self.pillar_radius >= 0.5 * self.cell_size:  # type: ignore[operator]
@@ -146,9 +150,9 @@ def build_scene(grid: GridMap, config: SceneConfig | None = None) -> Scene:
     """Compile the scene of a map and collect the drone, pillar and goal ids."""
     cfg = config or SceneConfig()
     spec = build_spec(grid, cfg)
-    hover_qpos, hover_ctrl = _hover_key()
+    hover_qpos, hover_ctrl = _hover_key(cfg.airframe)
     model = spec.compile()
-    drone = model.body(DRONE_BODY).id
+    drone = model.body(drone_body_name(cfg.airframe)).id
     drone_geoms = frozenset(
         g
         for g in range(model.ngeom)
@@ -175,8 +179,13 @@ def build_scene(grid: GridMap, config: SceneConfig | None = None) -> Scene:
     )
 
 
-def _hover_key() -> tuple[np.ndarray, np.ndarray]:
-    child = mujoco.MjSpec.from_file(str(QUADROTOR_XML))
+def drone_body_name(airframe: str = DEFAULT_AIRFRAME) -> str:
+    """Name of the drone's body in a scene flying that airframe."""
+    return DRONE_PREFIX + get_airframe(airframe).body
+
+
+def _hover_key(airframe: str) -> tuple[np.ndarray, np.ndarray]:
+    child = mujoco.MjSpec.from_file(str(MODELS_DIR / get_airframe(airframe).model_file))
     key = next(k for k in child.keys if k.name == "hover")
     return np.array(key.qpos, dtype=np.float64), np.array(key.ctrl, dtype=np.float64)
 
@@ -297,10 +306,12 @@ def _add_cameras(spec: mujoco.MjSpec, span: float, cfg: SceneConfig) -> None:
 
 
 def _attach_drone(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
-    child = mujoco.MjSpec.from_file(str(QUADROTOR_XML))
+    airframe = get_airframe(cfg.airframe)
+    child = mujoco.MjSpec.from_file(str(MODELS_DIR / airframe.model_file))
+    child.option.timestep = cfg.timestep  # the scene's rate, not the model file's
     x, y = cell_centre(grid.start, cfg.cell_size)
-    frame = spec.worldbody.add_frame(pos=[x, y, cfg.altitude - 1.0])
-    body = frame.attach_body(child.body("quadrotor"), DRONE_PREFIX, "")
+    frame = spec.worldbody.add_frame(pos=[x, y, cfg.altitude - 1.0])  # the body sits at z = 1
+    body = frame.attach_body(child.body(airframe.body), DRONE_PREFIX, "")
     # trackcom keeps the offset to the drone and the orientation fixed: a chase view from the south
     offset = [0.0, -2.5 * cfg.cell_size, 1.5 * cfg.cell_size]
     body.add_camera(
@@ -310,3 +321,40 @@ def _attach_drone(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
         quat=_look_at(offset, [0.0, 0.0, 0.0]),
         fovy=50.0,
     )
+
+
+PHYSICS_HZ_RANGE = (100, 2000)
+"""Physics rates (Hz) the controller's gains are tested at the ends of."""
+CONTROL_HZ_RANGE = (25, 500)
+"""Controller rates (Hz) the gains are tested at the ends of."""
+
+
+def flight_config(
+    airframe: str = DEFAULT_AIRFRAME,
+    cell_size: float | None = None,
+    altitude: float | None = None,
+    physics_hz: int = 500,
+    control_hz: int = 100,
+) -> tuple[SceneConfig, int]:
+    """The scene config of a physics env (None: the airframe's scale) and its physics steps per
+    controller tick; ValueError for rates outside the supported range or not dividing evenly."""
+    frame = get_airframe(airframe)
+    for name, value, (lo, hi) in (
+        ("physics_hz", physics_hz, PHYSICS_HZ_RANGE),
+        ("control_hz", control_hz, CONTROL_HZ_RANGE),
+    ):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+        if not lo <= value <= hi:
+            raise ValueError(f"{name} must be in [{lo}, {hi}], got {value!r}")
+    if physics_hz % control_hz:
+        raise ValueError(
+            f"physics_hz must be a multiple of control_hz, got {physics_hz} and {control_hz}"
+        )
+    config = SceneConfig(
+        cell_size=frame.cell_size if cell_size is None else cell_size,
+        altitude=frame.altitude if altitude is None else altitude,
+        timestep=1.0 / physics_hz,
+        airframe=frame.name,
+    )
+    return config, int(physics_hz // control_hz)
