@@ -31,6 +31,7 @@ CASES = {
         "--steps",
         "5",
     ],
+    "bench_train.py": ["--episodes", "2", "--ks", "1,10,30", "--threads", "1"],
 }
 
 
@@ -48,6 +49,9 @@ def test_script_runs_and_writes_json(tmp_path: Path, script: str) -> None:
     assert proc.stdout.strip()
     figures = json.loads(out.read_text())
     assert isinstance(figures, dict) and figures
+    if script == "bench_train.py":
+        assert set(figures["lockstep_steps_per_s"]) == {"1", "10", "30"}
+        assert figures["speedup_k30"] > 0 and figures["single_steps_per_s"] > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figures.json"]
     if script == "robustness.py":  # {condition: figures} of the A* oracle
         assert list(figures) == ["nominal"] and figures["nominal"]["success"] == 1.0

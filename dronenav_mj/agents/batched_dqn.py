@@ -137,6 +137,8 @@ class BatchedDQN:
         self.r_rewards = np.zeros((k, cap), dtype=np.float32)
         self.r_dones = np.zeros((k, cap), dtype=np.float32)
         self.r_discounts = np.zeros((k, cap), dtype=np.float32)
+        self._rows = np.arange(k)
+        """Row of the replay arrays of each current lane (rows of dropped lanes stay unused)."""
         if cfg.per:
             self.buffers: list[ReplayBuffer] = [
                 PrioritizedReplayBuffer(1, dim, rng, cfg.per_alpha, cfg.per_eps)
@@ -162,13 +164,13 @@ class BatchedDQN:
     def _store(self, obs, actions, rewards, next_obs, terminated, truncated) -> None:
         cfg = self.config
         if cfg.n_step == 1 and not cfg.per:
-            pos = self.buffers[0].pos
-            self.r_obs[:, pos] = obs
-            self.r_actions[:, pos] = actions
-            self.r_rewards[:, pos] = rewards
-            self.r_next[:, pos] = next_obs
-            self.r_dones[:, pos] = terminated
-            self.r_discounts[:, pos] = cfg.gamma
+            pos, rows = self.buffers[0].pos, self._rows
+            self.r_obs[rows, pos] = obs
+            self.r_actions[rows, pos] = actions
+            self.r_rewards[rows, pos] = rewards
+            self.r_next[rows, pos] = next_obs
+            self.r_dones[rows, pos] = terminated
+            self.r_discounts[rows, pos] = cfg.gamma
             nxt, size = (pos + 1) % cfg.buffer_size, min(self.buffers[0].size + 1, cfg.buffer_size)
             for buf in self.buffers:
                 buf.pos, buf.size = nxt, size
@@ -191,7 +193,7 @@ class BatchedDQN:
             batches = [buf.sample(b, beta) for buf in self.buffers]  # type: ignore[call-arg]
             return tuple(np.stack(field) for field in zip(*batches))
         idx = np.stack([buf.rng.integers(0, buf.size, size=b) for buf in self.buffers])
-        rows = np.arange(self.k)[:, None]
+        rows = self._rows[:, None]
         return (
             self.r_obs[rows, idx],
             self.r_actions[rows, idx],
@@ -378,11 +380,8 @@ class BatchedDQN:
         self._loss_sum = self._loss_sum[lanes]
         self._loss_count = self._loss_count[lanes]
         self.nsteps = [self.nsteps[j] for j in lanes]
-        for name in ("r_obs", "r_next", "r_actions", "r_rewards", "r_dones", "r_discounts"):
-            setattr(self, name, getattr(self, name)[lanes])
+        self._rows = self._rows[lanes]
         self.buffers = [self.buffers[j] for j in lanes]
-        for j, buf in enumerate(self.buffers):
-            self._view(j, buf)
 
     def lane_weights(self, j: int) -> dict[str, torch.Tensor]:
         """Lane j's online weights as a QNetwork state dict."""
