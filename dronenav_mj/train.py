@@ -24,7 +24,12 @@ __all__ = ["METRIC_COLUMNS", "metrics_csv"]  # the metrics format lives in runlo
 
 WORLDS = ("grid", "physics")
 
-GRID_ENV_KEYS: dict[str, Any] = {"max_episode_steps": 0, "patch_size": mdp.DEFAULT_PATCH}
+GRID_ENV_KEYS: dict[str, Any] = {
+    "max_episode_steps": 0,
+    "patch_size": mdp.DEFAULT_PATCH,
+    "slip": 0.0,
+    "allow_wait": False,
+}
 PHYSICS_ENV_KEYS: dict[str, Any] = {
     "wind": 0.0,
     "gust": 0.0,

@@ -98,3 +98,17 @@ def test_gym_make_quad_takes_mover_maps_and_slip(tmp_path) -> None:
     check_env(env.unwrapped, skip_render_check=True)
     env.reset(seed=0)
     assert "slipped" in env.step(0)[-1]
+
+
+def test_vector_physics_slips_and_hovers_like_single_envs() -> None:
+    from test_physics_vector import replay
+
+    from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
+
+    kw = {"slip": 0.4, "allow_wait": True, "sensor_noise": 0.01}
+    vec = QuadNavVectorEnv(3, "physics5", worlds_per_model=2, **kw)
+    singles = [QuadNavEnv("physics5", **kw) for _ in range(3)]
+    actions = np.random.default_rng(6).integers(0, 5, size=(10, 3))
+    replay(vec, singles, actions, seed=3)
+    with pytest.raises(ValueError, match="does not fly mover maps yet"):
+        QuadNavVectorEnv(2, HOLD)

@@ -30,6 +30,7 @@ INFO_KEYS = (
     "min_clearance",
     "unstable",
     "collision_with",
+    "slipped",
     "distance",
     "sim_time",
 )

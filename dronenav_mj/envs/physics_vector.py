@@ -114,6 +114,7 @@ STEP_KEYS: dict[str, Any] = {
     "min_clearance": np.float64,
     "unstable": np.bool_,
     "collision_with": object,
+    "slipped": np.bool_,
 }
 """Info keys of a copy that stepped, and their dtypes."""
 
@@ -171,6 +172,8 @@ class QuadNavVectorEnv(VectorEnv):
         worlds_per_model: int = DEFAULT_WORLDS_PER_MODEL,
         threads: int | None = None,
         render_mode: str | None = None,
+        slip: float = 0.0,
+        allow_wait: bool = False,
     ) -> None:
         for name, value, upper in (
             ("num_envs", num_envs, None),
@@ -202,14 +205,20 @@ class QuadNavVectorEnv(VectorEnv):
             start,
             goal,
             exclude_pairs,
+            slip,
+            allow_wait,
         )
         self.grid = self.task.grid
+        if self.grid.movers:
+            raise ValueError(
+                "QuadNavVectorEnv does not fly mover maps yet; use QuadNavEnv (or --num-envs 1)"
+            )
         self.num_envs = b = int(num_envs)
         self.obs_mode = obs_mode
         self.max_episode_steps = self.task.max_episode_steps
         self.render_mode = None
         self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
-        self.single_action_space = mdp.action_space()
+        self.single_action_space = self.task.action_space
         self.action_space = batch_space(self.single_action_space, b)
         self.single_observation_space = self.task.observation_space
         self.observation_space = batch_space(self.single_observation_space, b)
@@ -484,7 +493,7 @@ class QuadNavVectorEnv(VectorEnv):
         """One grid action per copy, flown together; finished copies reset per `autoreset_mode`."""
         if not self._was_reset:
             raise RuntimeError("call reset() before step()")
-        a = check_actions(actions, self.num_envs)
+        a = check_actions(actions, self.num_envs, self.task.n_actions)
         b = self.num_envs
         mode = self.autoreset_mode
         if mode == AutoresetMode.DISABLED and self._needs_reset.any():
@@ -539,9 +548,13 @@ class QuadNavVectorEnv(VectorEnv):
         target = np.empty((n, 3))
         hold = np.zeros(n, dtype=bool)
         befores: list[Cell] = []
+        slips: list[bool] = []
         for j, (i, act) in enumerate(zip(fly.tolist(), actions.tolist(), strict=True)):
             before = self._cells[i]
-            dx, dy = mdp.MOVES[act]
+            # the slip is the step's first draw from the copy's generator, as in QuadNavEnv
+            act, slipped = self.task.executed_action(act, self._rngs[i])  # type: ignore[arg-type]
+            slips.append(slipped)
+            dx, dy = mdp.MOVES[act] if act != mdp.HOVER else (0, 0)
             nxt = (before[0] + dx, before[1] + dy)
             hold[j] = not self.grid.in_bounds(nxt)
             tx, ty = cell_centre(before if hold[j] else nxt, self.cell_size)
@@ -569,7 +582,9 @@ class QuadNavVectorEnv(VectorEnv):
             else:
                 after = self._nearest_cell(pos)
                 outcome = mdp.GOAL if flight["settled"][j] and after == goal else mdp.MOVE
-            r, term, step_info = mdp.step_reward_and_info(cfg, outcome, before, after, goal)
+            r, term, step_info = mdp.step_reward_and_info(
+                cfg, outcome, before, after, goal, slips[j]
+            )
             if outcome != mdp.COLLISION and not unstable:
                 self._cells[i] = after
             self._steps[i] += 1
