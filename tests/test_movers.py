@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -349,3 +351,25 @@ def test_vector_env_slips_at_the_rate_and_never_on_reset() -> None:
         slipped += int(info["slipped"][stepped].sum())
         cells = info["cell"].copy()
     assert 0.25 < slipped / (64 * 50) < 0.35
+
+
+def test_cli_routes_slip_and_hover_and_shows_movers(tmp_path, capsys) -> None:
+    from dronenav_mj.cli import main
+
+    path = tmp_path / "pocket.txt"
+    path.write_text(POCKET.to_text())
+    out = tmp_path / "run"
+    argv = ["train", "--algo", "qlearning", "--map", str(path), "--episodes", "20"]
+    argv += ["--set", "slip=0.1", "--set", "allow_wait=true", "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    config = json.loads((out / "config.json").read_text())
+    assert config["env"] == {"slip": 0.1, "allow_wait": True}
+    capsys.readouterr()
+    assert main(["maps", "show", str(path)]) == 0
+    shown = capsys.readouterr().out
+    assert "##0##" in shown and "mover: 2,3 2,2 2,2" in shown and "period 3" in shown
+    assert main(["maps", "show", str(path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["optimal_length"] == 8 and info["optimal_path"][0] == [1, 1]
+    assert info["movers"] == [[[2, 3], [2, 2], [2, 2]]]
+    assert main(["train", "--map", str(path), "--set", "slip=2", "--out", str(tmp_path / "x")]) == 2
