@@ -25,7 +25,7 @@ def web_viewer() -> Any:
 
         raise ValueError(
             f"watch needs MuJoCo's web viewer (mujoco >= 4, found {mujoco.__version__}): "
-            "pip install 'dronenav-mj[web]'"
+            "pip install 'mujoco>=4'"
         ) from None
     return launch_web, viewer_protocol
 

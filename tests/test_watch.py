@@ -47,7 +47,7 @@ def screenshot(url: str, path: Path) -> np.ndarray:
 
 
 def test_watch_streams_the_flight_to_a_browser(tmp_path: Path) -> None:
-    pytest.importorskip("mujoco.studio.launch_web", reason="needs mujoco >= 4 (the web extra)")
+    pytest.importorskip("mujoco.studio.launch_web", reason="needs mujoco >= 4")
     port = _free_port()
     cmd = [sys.executable, "-m", "dronenav_mj", "watch", "--policy", "astar"]
     cmd += ["--map", "physics5", "--port", str(port), "--replays", "100"]
