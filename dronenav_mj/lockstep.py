@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from dronenav_mj.agents.base import EnvSpec, atomic_write_bytes, save_checkpoint
+from dronenav_mj.runlog import RunLog
 from dronenav_mj.train import (
     RunConfig,
     env_from_config,
@@ -284,8 +285,19 @@ def train_group(
             config["map_text"] = load_map(c.map, c.start, c.goal).to_text()
             config["version"] = __version__
             write_json(tmp / "config.json", config)
+        logs = [RunLog(tmp, []) for tmp in tmps]
+
+        def logged(i: int, row: dict[str, Any], agent: Any) -> None:
+            if on_episode is not None:
+                on_episode(i, row, agent)
+            logs[i].episode(row)
+
         t0 = time.perf_counter()
-        rows, agents = fit_lockstep(cfgs, learner, on_episode, progress)
+        try:
+            rows, agents = fit_lockstep(cfgs, learner, logged, progress)
+        finally:
+            for log in logs:
+                log.close()
         wall = time.perf_counter() - t0
         summaries = []
         for i, tmp in enumerate(tmps):

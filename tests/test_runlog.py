@@ -96,3 +96,18 @@ def test_a_resumed_run_logs_like_an_uninterrupted_one(tmp_path: Path) -> None:
         assert sorted(got) == sorted(want)
         for tag in ("charts/episodic_return", "charts/success_rate"):
             assert got[tag] == want[tag], tag
+
+
+def test_lockstep_seeds_log_live_per_run(tmp_path: Path) -> None:
+    from dronenav_mj.lockstep import train_seeds
+    from dronenav_mj.runlog import tensorboard_available
+
+    out = tmp_path / "seeds"
+    seen: list[int] = []
+    cfg = _cfg(tmp_path, episodes=15)
+    train_seeds(cfg, [0, 1], out, progress=False)
+    for seed in (0, 1):
+        run = out / f"seed-{seed}"
+        seen.append(episodes_logged(run))
+        assert bool(list(run.glob("events.out.tfevents.*"))) == tensorboard_available()
+    assert seen == [15, 15]
