@@ -133,7 +133,7 @@ def watch(
         raise ValueError(f"speed must be positive, got {speed!r}")
     launch_web, viewer_protocol = web_viewer()
     run_path = Path(run_dir) if run_dir is not None else None
-    env, act, label, _ = _resolve(run_path, policy, "physics", map_spec, start, goal, seed)
+    env, act, label, _ = _resolve(run_path, policy, "physics", map_spec, start, goal, seed, {})
     base = env.unwrapped
     frame_scene(base.model, base.grid.size, base.cell_size)
     config = viewer_protocol.ViewerConfig(title=f"dronenav-mj: {label}", gfx="web", http_port=port)
