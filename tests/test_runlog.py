@@ -111,3 +111,25 @@ def test_lockstep_seeds_log_live_per_run(tmp_path: Path) -> None:
         seen.append(episodes_logged(run))
         assert bool(list(run.glob("events.out.tfevents.*"))) == tensorboard_available()
     assert seen == [15, 15]
+
+
+def test_reproduce_progress_counts_episodes_of_running_trials(tmp_path: Path) -> None:
+    from dronenav_mj.experiments.runner import EpisodeProgress
+    from dronenav_mj.runlog import METRIC_COLUMNS, RunLog
+
+    done, running = tmp_path / "done", partial_dir(tmp_path / "running")
+    for path, n in ((done, 10), (running, 4)):
+        path.mkdir()
+        log = RunLog(path, [], tensorboard=False)
+        for k in range(n):
+            log.episode({c: 0 for c in METRIC_COLUMNS} | {"episode": k + 1})
+    dicts = [
+        {"name": "done", "run": {"episodes": 10}},
+        {"name": "running", "run": {"episodes": 30}},
+        {"name": "waiting", "run": {"episodes": 30}},
+    ]
+    bar = EpisodeProgress(dicts, str(tmp_path), False, "episodes")
+    assert (bar.bar.n, bar.bar.total) == (14, 70)
+    bar.finished(1)
+    assert bar.bar.n == 40
+    bar.close()
