@@ -139,9 +139,9 @@ def action_positions(
     A move glides to the next cell, an off-grid move bumps the fence and comes back, a
     collision stops at the pillar's surface.
     """
-    from dronenav_mj.mdp import MOVES
+    from dronenav_mj.mdp import HOVER, MOVES
 
-    dx, dy = MOVES[action]
+    dx, dy = MOVES[action] if action != HOVER else (0, 0)
     out = []
     for k in range(1, frames + 1):
         s = k / frames
@@ -151,6 +151,17 @@ def action_positions(
             s *= 0.45
         out.append((before[0] + dx * s, before[1] + dy * s))
     return out
+
+
+def shown_action(before: Cell, action: int, outcome: str, info: dict[str, Any]) -> int:
+    """The move a frame shows: the executed one (a slip's, read off the new cell) or hover."""
+    from dronenav_mj.mdp import HOVER, MOVES
+
+    if not info.get("slipped"):
+        return action
+    cell = tuple(info.get("cell", before))
+    delta = (cell[0] - before[0], cell[1] - before[1])
+    return MOVES.index(delta) if delta in MOVES else HOVER
 
 
 def fit_frame(img: np.ndarray, width: int, height: int, align: str = "center") -> np.ndarray:
@@ -601,21 +612,29 @@ class _GridView:
         self.per_action = max(1, round(GRID_ACTION_SECONDS * fps))
         self.trail: list[Cell] = []
         self.xy: tuple[float, float] | None = None
+        self.movers: list[tuple[float, float]] = []
         self.t = 0.0
 
     def picture(self) -> np.ndarray:
         b = self.base
-        img = grid_frame(b.grid, b.cell, b.goal, self.trail, self.cell_px, self.xy)
+        img = grid_frame(b.grid, b.cell, b.goal, self.trail, self.cell_px, self.xy, self.movers)
         return fit_frame(img, self.width, self.height, self.align)
 
     def start(self) -> None:
         self.trail, self.xy, self.t = [self.base.cell], None, 0.0
+        self.movers = [(float(x), float(y)) for x, y in self.base.grid.movers_at(0)]
         self.film.emit(self.picture(), 0.0)
 
     def stepped(self, before: Cell, action: int, reward: float, info: dict[str, Any]) -> None:
         outcome = info.get("outcome", "move")
+        action = shown_action(before, action, outcome, info)
         path = action_positions(before, action, outcome, self.per_action)
+        grid, t = self.base.grid, self.base._steps
+        now = np.array(grid.movers_at(t - 1), dtype=float).reshape(-1, 2)
+        then = np.array(grid.movers_at(t), dtype=float).reshape(-1, 2)
         for k, xy in enumerate(path):
+            s = (k + 1) / len(path)
+            self.movers = [(float(x), float(y)) for x, y in now + s * (then - now)]
             if k == len(path) - 1:
                 self.film.reward_in(reward)
                 if outcome != "collision":

@@ -12,7 +12,7 @@ import dronenav_mj  # noqa: F401  (registers the ids)
 from dronenav_mj import mdp
 from dronenav_mj.envs import GridNavEnv
 from dronenav_mj.envs.physics import QuadNavEnv
-from dronenav_mj.maps import astar_path, load_map, path_actions
+from dronenav_mj.maps import GridMap, astar_path, load_map, path_actions
 from dronenav_mj.sim.movers import MOVER_TIME, smoothstep
 
 
@@ -112,3 +112,26 @@ def test_vector_physics_slips_and_hovers_like_single_envs() -> None:
     replay(vec, singles, actions, seed=3)
     with pytest.raises(ValueError, match="does not fly mover maps yet"):
         QuadNavVectorEnv(2, HOLD)
+
+
+def test_videos_show_the_movers(tmp_path) -> None:
+    import imageio.v2 as iio
+
+    from dronenav_mj.render import MOVER_RGB, make_video
+
+    path = tmp_path / "hold.txt"
+    path.write_text(HOLD.to_text())
+    out = tmp_path / "hold.gif"
+    result = make_video(out, policy="astar", map_spec=str(path), size=(320, 120), fps=8)
+    assert result["outcomes"] == ["success"]
+    frames = np.array(iio.mimread(out))[..., :3].astype(int)
+    orange = (np.abs(frames - np.array(MOVER_RGB)).max(axis=-1) < 40).sum(axis=(1, 2))
+    assert orange.min() > 0  # the mover is on every frame
+    static = GridMap(HOLD.size, HOLD.obstacles, HOLD.start, HOLD.goal, "static")
+    with_movers = QuadNavEnv(HOLD, render_mode="rgb_array", render_width=96, render_height=96)
+    without = QuadNavEnv(static, render_mode="rgb_array", render_width=96, render_height=96)
+    with_movers.reset(seed=0)
+    without.reset(seed=0)
+    assert np.abs(with_movers.render().astype(int) - without.render().astype(int)).sum() > 0
+    with_movers.close()
+    without.close()
