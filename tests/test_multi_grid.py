@@ -137,3 +137,34 @@ def test_vector_form_matches_the_parallel_env_and_autoresets():
     obs_v, *_, info = vec.step(rng.integers(0, 4, size=(3, 3)))
     assert not info["stepped"][1].any()  # copy 1 is reset by this step
     assert np.array_equal(obs_v[1], vec.reset(seed=0)[1])
+
+
+@pytest.mark.parametrize(
+    "kwargs, fragment",
+    [
+        (dict(world="water"), "unknown world 'water'"),
+        (dict(agents=0), "agents must be a positive integer"),
+        (dict(agents=3), "names 1 drone(s), 3 asked for"),
+        (dict(agents=2, scen="random:x"), "random:SEED"),
+        (dict(agents=2, scen="random", obs_mode="pixels"), "unknown obs_mode 'pixels'"),
+        (dict(agents=2, scen="random", nearest=-1), "nearest must be"),
+        (dict(agents=2, scen="nowhere.scen"), "'nowhere.scen' is not a file"),
+    ],
+)
+def test_bad_arguments_are_one_line_errors(kwargs, fragment):
+    with pytest.raises(ValueError) as err:
+        dronenav_mj.parallel_env(map="paper10", **kwargs)
+    assert fragment in str(err.value) and "\n" not in str(err.value)
+
+
+def test_bad_actions():
+    env = dronenav_mj.parallel_env(map="paper10", agents=2, scen="random:0")
+    env.reset()
+    with pytest.raises(ValueError, match="no action for drone_1"):
+        env.step({"drone_0": 0})
+    with pytest.raises(ValueError, match=r"integer in 0\.\.3"):
+        env.step({"drone_0": 4, "drone_1": 0})
+    wait = dronenav_mj.parallel_env(map="paper10", agents=2, scen="random:0", allow_wait=True)
+    wait.reset()
+    _, rew, *_ = wait.step({"drone_0": 4, "drone_1": 4})  # hover: the step cost, same cell
+    assert rew == {"drone_0": -0.1, "drone_1": -0.1}
