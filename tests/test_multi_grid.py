@@ -168,3 +168,9 @@ def test_bad_actions():
     wait.reset()
     _, rew, *_ = wait.step({"drone_0": 4, "drone_1": 4})  # hover: the step cost, same cell
     assert rew == {"drone_0": -0.1, "drone_1": -0.1}
+
+
+def test_mover_maps_are_refused():
+    grid = parse_text("....\n....\n....\n....\nagent: 0,0 3,3\nmover: 2,1 2,2\n")
+    with pytest.raises(ValueError, match="movers are not supported with several drones"):
+        dronenav_mj.parallel_env(map=grid)

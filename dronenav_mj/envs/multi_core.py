@@ -88,6 +88,10 @@ class MultiTask:
         self.random = scen is not None and str(scen) == RANDOM
         self.scenario: Scenario = load_scenario(map, scen, agents, seed, allow_wait)
         self.grid = self.scenario.grid
+        if self.grid.movers:
+            raise ValueError(
+                f"{self.grid.name or 'map'}: movers are not supported with several drones"
+            )
         self.k = self.scenario.agents
         self.task = mdp.NavTask(
             self.grid, obs_mode, reward, max_episode_steps, patch_size=patch_size
