@@ -133,7 +133,12 @@ def random_flight_state(rng: np.random.Generator) -> tuple[np.ndarray, ...]:
 
 
 @pytest.mark.parametrize(
-    "gains", [None, ControlGains(ki_xy=40.0, ki_z=40.0, integral_zone_xy=1.0, integral_speed=2.0)]
+    "gains",
+    [
+        ControlGains(ki_xy=0.0),
+        ControlGains(),
+        ControlGains(ki_xy=40.0, ki_z=40.0, integral_zone_xy=1.0, integral_speed=2.0),
+    ],
 )
 def test_fast_law_matches_the_reference_law(paper_scene, gains) -> None:
     ctrl = QuadController(paper_scene.model, paper_scene.drone_body, gains)
@@ -144,7 +149,7 @@ def test_fast_law_matches_the_reference_law(paper_scene, gains) -> None:
         got = ctrl.command(*p, q.tolist(), v.tolist(), *target)
         want, integral = reference_command(ctrl, p, q, v, target, integral)
         assert np.allclose(got, want, atol=1e-9), (got, want)
-    assert (np.abs(integral) > 0).all() == (gains is not None)
+    assert (integral[:2] != 0).any() == (gains.ki_xy > 0)
 
 
 def test_integrals_are_clipped_and_frozen_far_from_the_target(paper_scene) -> None:

@@ -14,6 +14,7 @@ SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 CASES = {
     "bench_grid.py": ["--steps", "200"],
     "bench_physics.py": ["--seconds", "0.4", "--slices", "2"],
+    "bench_peers.py": ["--seconds", "0.2"],
     "bench_scale.py": ["--seconds", "0.05", "--sections", "vector_grid", "batched_physics"],
     "soak.py": ["--actions", "20"],
     "robustness.py": ["--only", "nominal", "--episodes", "1"],
