@@ -157,6 +157,12 @@ def set_keys_help(agents: bool = True) -> str:
     return "\n".join(lines)
 
 
+def _start_goal(p: argparse.ArgumentParser, default: str) -> None:
+    """The --start and --goal X,Y options."""
+    for name in ("--start", "--goal"):
+        p.add_argument(name, type=_cell, default=None, help=f"X,Y (default: {default})")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argparse tree of every subcommand."""
     from dronenav_mj import __version__
@@ -198,8 +204,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="the map's start and goal, or random reachable pairs each episode",
     )
-    p.add_argument("--start", type=_cell, default=None, help="X,Y (default: the map's)")
-    p.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the map's)")
+    _start_goal(p, "the map's")
     p.add_argument(
         "--num-envs",
         type=_positive_int,
@@ -251,8 +256,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="(default: the run's start/goal mode)",
     )
-    p.add_argument("--start", type=_cell, default=None, help="X,Y (default: the run's)")
-    p.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the run's)")
+    _start_goal(p, "the run's")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the first episode")
     p.add_argument(
         "--set",
@@ -281,8 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="(default: the run's world; grid for --policy)",
     )
     p.add_argument("--map", default=None, help="(default: the run's map; paper10 for --policy)")
-    p.add_argument("--start", type=_cell, default=None, help="X,Y (default: the map's)")
-    p.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the map's)")
+    _start_goal(p, "the map's")
     p.add_argument("--out", type=Path, required=True, help="FILE.mp4 or FILE.gif")
     p.add_argument(
         "--camera", choices=["overview", "chase", "top"], default="overview", help="physics camera"
@@ -317,8 +320,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--world", choices=["physics"], default="physics", help="the world shown")
     p.add_argument("--map", default=None, help="(default: the run's map; paper10 for --policy)")
-    p.add_argument("--start", type=_cell, default=None, help="X,Y (default: the map's)")
-    p.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the map's)")
+    _start_goal(p, "the map's")
     p.add_argument("--episodes", type=_positive_int, default=1, help="episodes flown live")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the first episode")
     p.add_argument("--port", type=_positive_int, default=8080, help="HTTP port of the viewer")
@@ -395,8 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     msub.add_parser("list", help="list the built-in maps")
     ps = msub.add_parser("show", help="show a map")
     ps.add_argument("map", help="built-in name, random:N:DENSITY:SEED or a file")
-    ps.add_argument("--start", type=_cell, default=None, help="X,Y (default: the map's)")
-    ps.add_argument("--goal", type=_cell, default=None, help="X,Y (default: the map's)")
+    _start_goal(ps, "the map's")
     ps.add_argument("--scen", default=None, help="Moving AI .scen file, or random[:SEED]")
     ps.add_argument("--agents", type=_positive_int, default=None, help="the first K drones")
     ps.add_argument("--json", action="store_true", help="print JSON instead of the picture")

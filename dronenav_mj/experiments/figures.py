@@ -59,22 +59,26 @@ def _metrics(run_dir: Path) -> dict[str, np.ndarray]:
     return {c: np.array([float(r.get(c) or "nan") for r in rows], dtype=np.float64) for c in cols}
 
 
-def _curves(trials: list[dict], runs: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """(episodes, [runs, points] windowed training return, [runs, evals] greedy success)."""
-    data = []
-    for t in trials:
-        path = runs / t["name"]
-        if (path / "metrics.csv").is_file():
-            data.append(_metrics(path))
+def _curves(trials: list[dict], runs: Path) -> dict[str, np.ndarray] | None:
+    """Per-run curves of a group, cut to its shortest run: the training return averaged over
+    windows (`episodes`, `returns` [runs, points]) and the periodic greedy evaluations
+    (`eval_episodes`, `greedy` [runs, evals])."""
+    data = [
+        _metrics(runs / t["name"]) for t in trials if (runs / t["name"] / "metrics.csv").is_file()
+    ]
     if not data:
         return None
     n = min(len(d["episode"]) for d in data)
     edges = np.linspace(0, n, min(CURVE_POINTS, n) + 1).astype(int)
-    returns = np.array([[d["return"][a:b].mean() for a, b in zip(edges, edges[1:])] for d in data])
-    evals = [d["greedy_success"][:n] for d in data]
-    mask = ~np.isnan(evals[0])
-    greedy = np.array([e[mask] for e in evals]) if mask.any() else np.empty((len(data), 0))
-    return edges[1:], returns, np.column_stack([np.flatnonzero(mask) + 1, greedy.T]).T
+    evaluated = ~np.isnan(data[0]["greedy_success"][:n])
+    return {
+        "episodes": edges[1:],
+        "returns": np.array(
+            [[d["return"][a:b].mean() for a, b in zip(edges, edges[1:])] for d in data]
+        ),
+        "eval_episodes": np.flatnonzero(evaluated) + 1,
+        "greedy": np.array([d["greedy_success"][:n][evaluated] for d in data]),
+    }
 
 
 def _band(ax: Any, x: np.ndarray, curves: np.ndarray, color: str, label: str) -> None:
@@ -90,11 +94,11 @@ def _learning_curves(groups: dict[str, list[dict]], runs: Path, path: Path) -> P
         got = _curves(trials, runs)
         if got is None:
             continue
-        episodes, returns, greedy = got
         color = COLORS[i % len(COLORS)]
-        _band(ax_ret, episodes, returns, color, f"{label}, {returns.shape[0]} runs")
-        if greedy.shape[1]:
-            _band(ax_succ, greedy[0], greedy[1:], color, label)
+        runs_drawn = got["returns"].shape[0]
+        _band(ax_ret, got["episodes"], got["returns"], color, f"{label}, {runs_drawn} runs")
+        if got["eval_episodes"].size:
+            _band(ax_succ, got["eval_episodes"], got["greedy"], color, label)
         drawn = True
     if not drawn:
         return None
