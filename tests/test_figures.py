@@ -8,6 +8,7 @@ import numpy as np
 
 from dronenav_mj.experiments.figures import FIGURES, make_rliable_figures
 from dronenav_mj.experiments.runner import EvalSpec, Trial, run_trials
+from dronenav_mj.runlog import tensorboard_available
 
 TINY = "...G\n.#..\n....\nS...\n"
 
@@ -29,6 +30,8 @@ def test_figures_from_tiny_trials(tmp_path: Path) -> None:
             trials.append(Trial(f"main-{algo}-s{seed}", run, evals, 10, None, tags))
     results = run_trials(trials, tmp_path / "runs", progress=False)
     assert not [r for r in results if "error" in r]
+    events = list((tmp_path / "runs" / "main-dqn-s0").glob("events.out.tfevents.*"))
+    assert bool(events) == tensorboard_available()  # every trial logs its own scalars
     payload = {"trials": results, "profile": {"episodes": 40}}
     written = make_rliable_figures(payload, tmp_path / "runs", tmp_path / "figs")
     assert [p.name for p in written] == list(FIGURES)

@@ -117,3 +117,13 @@ def test_make_vec_gives_the_batched_physics_env() -> None:
             np.testing.assert_array_equal(x, y)
     vec.close()
     sync.close()
+
+
+def test_watch_rejects_bad_requests_in_one_line(capsys) -> None:
+    assert main(["watch"]) == 2
+    assert main(["watch", "--policy", "astar", "--port", "70000"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines == [
+        "dronenav-mj watch: error: give either a RUN_DIR or --policy astar|random",
+        "dronenav-mj watch: error: --port 70000: not a TCP port (1..65535)",
+    ]
