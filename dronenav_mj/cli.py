@@ -358,6 +358,8 @@ def build_parser() -> argparse.ArgumentParser:
         choices=["tiny", "quick", "full"],
         help=f"a profile by name (tiny: {_profile_text('tiny')}, a smoke test)",
     )
+    from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE
+
     workers = default_workers()
     p.add_argument(
         "--workers", type=_positive_int, default=workers, help="trials run at once (the cores)"
@@ -377,6 +379,14 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="run nothing: report the finished trials as report-interim.md",
     )
+    p.add_argument(
+        "--group-size",
+        type=_positive_int,
+        default=DEFAULT_GROUP_SIZE,
+        metavar="K",
+        help="trials trained together in one lockstep group (1: each on its own)",
+    )
+    p.add_argument("--no-sb3", action="store_true", help="leave out the SB3 reference trials")
     p.add_argument("--out", type=Path, required=True, help="the reproduction's directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -386,6 +396,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--address", default=None, help="Ray cluster address, e.g. 127.0.0.1:6379")
     p.add_argument(
         "--workers", type=_positive_int, default=workers, help="trials run at once (the cores)"
+    )
+    p.add_argument(
+        "--group-size",
+        type=_positive_int,
+        default=DEFAULT_GROUP_SIZE,
+        metavar="K",
+        help="trials trained together in one lockstep group (1: each on its own)",
     )
     p.add_argument("--out", type=Path, required=True, help="the sweep's directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -723,6 +740,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         video=not args.no_video,
         interim=args.interim,
         with_algos=tuple(args.with_algo),
+        group_size=args.group_size,
+        sb3=not args.no_sb3,
     )
     print((args.out / ("report-interim.md" if args.interim else "report.md")).read_text())
     if payload["errors"]:
@@ -736,7 +755,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from dronenav_mj.experiments.sweep import run_sweep
 
     payload = run_sweep(
-        args.file, args.out, args.backend, args.workers, args.address, not args.no_progress
+        args.file,
+        args.out,
+        args.backend,
+        args.workers,
+        args.address,
+        not args.no_progress,
+        group_size=args.group_size,
     )
     print((args.out / "sweep.md").read_text())
     return 1 if payload["errors"] else 0

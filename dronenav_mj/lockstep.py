@@ -31,8 +31,9 @@ from dronenav_mj.train import (
     write_json,
 )
 
-LaneHook = Callable[[int, dict[str, Any], Any], None]
-"""Called as hook(run index, metrics row, the run's agent) after each finished episode."""
+LaneHook = Callable[[int, dict[str, Any], Callable[[], Any]], None]
+"""Called as hook(run index, metrics row, agent) after each finished episode; `agent()` builds
+the run's agent as it is now (an ordinary Agent; call it during the hook only)."""
 
 DQN_ALGOS = ("dqn", "double-dqn", "dueling-dqn")
 TABULAR_ALGOS = ("qlearning",)
@@ -232,7 +233,7 @@ def fit_lockstep(
                         row[key] = _plain(value)
                 rows[i].append(row)
                 if on_episode is not None:
-                    on_episode(i, row, learner.lane_agent(int(pos)))
+                    on_episode(i, row, lambda pos=int(pos): learner.lane_agent(pos))
                 ret[i], length[i], off[i] = 0.0, 0, 0
                 bar.update(1)
                 if len(rows[i]) >= budget[i]:
@@ -304,8 +305,6 @@ def train_group(
             atomic_write_bytes(tmp / "metrics.csv", metrics_csv(rows[i]).encode())
             save_checkpoint(tmp / "agent.pt", agents[i].state_dict())
             summary = training_summary(rows[i], rows[i][-1]["wall_s"] if rows[i] else wall)
-            summary["group_wall_s"] = round(wall, 3)
-            summary["group_size"] = len(cfgs)
             write_json(tmp / "summary.json", summary)
             summaries.append(summary)
         for tmp, out in zip(tmps, outs):

@@ -102,6 +102,7 @@ def tiny_runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("repro")
     one = reproduce(TEST_PROFILE, root / "w1", workers=1, progress=False, video=False)
     two = reproduce(TEST_PROFILE, root / "w2", workers=2, progress=False, video=False)
+    reproduce(TEST_PROFILE, root / "g1", workers=1, progress=False, video=False, group_size=1)
     return root, one, two
 
 
@@ -140,6 +141,38 @@ def test_results_do_not_depend_on_worker_count(tiny_runs):
     b = json.loads((root / "w2" / "results.json").read_text())
     assert a["trials"] == b["trials"]
     assert a["tables"] == b["tables"] and a["claims"] == b["claims"]
+
+
+def test_results_do_not_depend_on_lockstep_groups(tiny_runs):
+    """Trials trained in lockstep groups (the default) equal trials trained one by one."""
+    root, _, _ = tiny_runs
+    grouped = json.loads((root / "w1" / "results.json").read_text())
+    alone = json.loads((root / "g1" / "results.json").read_text())
+    assert grouped["trials"] == alone["trials"]
+    assert grouped["tables"] == alone["tables"] and grouped["claims"] == alone["claims"]
+    timing = json.loads((root / "w1" / "timing.json").read_text())
+    assert timing["invocations"][0]["group_size"] > 1 and "sb3_wall_s" in timing
+
+
+def test_group_killed_mid_training_reruns_to_the_same_results(tiny_runs, tmp_path):
+    root, payload, _ = tiny_runs
+    out = tmp_path / "killed"
+    fields = {k: getattr(TEST_PROFILE, k) for k in TEST_PROFILE.__dataclass_fields__}
+    script = (
+        "import dronenav_mj.experiments.reproduce as r\n"
+        f"p = r.Profile(**{fields!r})\n"
+        f"r.reproduce(p, {str(out)!r}, progress=False, video=False)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
+    try:
+        _wait_for(proc, "runs/.*.partial/config.json", root=out)  # a group is training
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    finally:
+        proc.kill()
+        proc.wait()
+    again = reproduce(TEST_PROFILE, out, workers=1, progress=False, video=False)
+    assert again["trials"] == payload["trials"]
 
 
 def test_rerun_skips_completed_trials(tiny_runs):
@@ -182,7 +215,7 @@ def _slow_reproduce(out, heartbeat_s: float) -> subprocess.Popen:
         "import dronenav_mj.experiments.reproduce as r\n"
         f"r.TIMING_HEARTBEAT_S = {heartbeat_s!r}\n"
         "p = replace(r.PROFILES['tiny'], name='slow', episodes=10**6, sb3=False)\n"
-        f"r.reproduce(p, {str(out)!r}, progress=False, video=False)\n"
+        f"r.reproduce(p, {str(out)!r}, progress=False, video=False, group_size=1)\n"
     )
     return subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
 

@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from dronenav_mj.experiments.runner import EvalSpec, Trial, run_trials
+from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE, EvalSpec, Trial, run_trials
 
 TIMING_HEARTBEAT_S = 60.0
 """Seconds between rewrites of timing.json while trials run."""
@@ -253,11 +253,16 @@ def reproduce(
     video: bool = True,
     interim: bool = False,
     with_algos: tuple[str, ...] = (),
+    group_size: int = DEFAULT_GROUP_SIZE,
+    sb3: bool = True,
 ) -> dict[str, Any]:
     """Run (or resume) a reproduction into `out`; write results.json, timing.json and report.md.
 
-    `interim=True` runs nothing: it reports the trials finished so far as report-interim.md
-    and results-interim.json (for a long run that is still going or was interrupted).
+    Trials that share shapes train in lockstep groups of up to `group_size`. The SB3
+    reference trials run after the others and are timed on their own (`sb3_wall_s`);
+    `sb3=False` leaves them out. `interim=True` runs nothing: it reports the trials finished
+    so far as report-interim.md and results-interim.json (for a long run that is still going
+    or was interrupted).
     """
     from dronenav_mj.experiments.report import write_report
     from dronenav_mj.train import write_json
@@ -272,20 +277,29 @@ def reproduce(
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: exists and is not a directory")
     trials = build_trials(profile, tuple(with_algos))
-    if profile.sb3 and not sb3_available():
+    if not sb3:
+        trials = [t for t in trials if not _is_sb3(t)]
+    if sb3 and profile.sb3 and not sb3_available():
         print(SB3_MISSING, file=sys.stderr)
     timing_path = out / "timing.json"
     history = _past_invocations(timing_path)
     if interim:
         return _interim_report(profile, tuple(with_algos), trials, out, history)
-    t0 = time.perf_counter()
-    this = {"wall_s": 0.0, "workers": workers, "backend": backend, "trials_run": 0}
+    phase = {"key": "wall_s", "t0": time.perf_counter()}
+    this = {
+        "wall_s": 0.0,
+        "sb3_wall_s": 0.0,
+        "workers": workers,
+        "backend": backend,
+        "group_size": group_size,
+        "trials_run": 0,
+    }
     lock, stop = threading.Lock(), threading.Event()
 
     def save_timing(finished: int = 0) -> None:
         # kept current while trials run, so a killed invocation still counts
         with lock:
-            this["wall_s"] = time.perf_counter() - t0
+            this[phase["key"]] = time.perf_counter() - phase["t0"]
             this["trials_run"] += finished
             if out.is_dir():
                 write_json(timing_path, {"complete": False, **_timing_totals(history + [this])})
@@ -296,10 +310,25 @@ def reproduce(
 
     beat = threading.Thread(target=heartbeat, name="timing", daemon=True)
     beat.start()
+    by_name: dict[str, dict[str, Any]] = {}
     try:
-        results = run_trials(
-            trials, out / "runs", backend, workers, address, progress, lambda r: save_timing(1)
-        )
+        for part in ("wall_s", "sb3_wall_s"):  # the SB3 reference is timed on its own
+            save_timing()
+            with lock:
+                phase.update(key=part, t0=time.perf_counter())
+            chunk = [t for t in trials if _is_sb3(t) == (part == "sb3_wall_s")]
+            for r in run_trials(
+                chunk,
+                out / "runs",
+                backend,
+                workers,
+                address,
+                progress,
+                lambda r: save_timing(1),
+                group_size,
+            ):
+                by_name[r["name"]] = r
+        results = [by_name[t.name] for t in trials]
     finally:  # an interrupted invocation (Ctrl-C, a failed trial) still records its wall time
         stop.set()
         beat.join()
@@ -314,6 +343,10 @@ def reproduce(
     write_json(timing_path, timing)
     write_report(out, payload, timing, video=video)
     return payload
+
+
+def _is_sb3(trial: Trial) -> bool:
+    return trial.run.get("algo") == "sb3-dqn"
 
 
 def _payload(
@@ -398,6 +431,7 @@ def _timing_totals(invocations: list[dict[str, Any]]) -> dict[str, Any]:
     last = invocations[-1] if invocations else {}
     return {
         "wall_s": sum(h["wall_s"] for h in invocations),
+        "sb3_wall_s": sum(h.get("sb3_wall_s", 0.0) for h in invocations),
         "workers": last.get("workers"),
         "backend": last.get("backend"),
         "invocations": invocations,

@@ -102,22 +102,11 @@ def run_trial(trial_dict: dict[str, Any], out_dir: str) -> dict[str, Any]:
         write_json(result_path, result)
         return json.loads(result_path.read_text())
     except Exception as exc:  # a failing trial is recorded and does not stop the others
-        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        return {
-            "name": trial.name,
-            "error": f"{type(exc).__name__}: {message}",
-            "traceback": traceback.format_exc(limit=8),
-            "tags": trial.tags,
-        }
+        return _error(trial.name, trial.tags, exc)
 
 
 def _train_and_evaluate(trial: Trial, run_dir: Path) -> dict[str, Any]:
-    from dronenav_mj.train import RunConfig
-
-    if "invalid" in trial.run:
-        raise ValueError(trial.run["invalid"])
-    cfg = RunConfig.from_dict(trial.run)
-    cfg.validate()
+    cfg = _trial_config(trial)
     if cfg.algo == "sb3-dqn":
         from dronenav_mj.experiments.sb3_reference import train_sb3
 
@@ -128,6 +117,23 @@ def _train_and_evaluate(trial: Trial, run_dir: Path) -> dict[str, Any]:
         policy_factory, summary, curve = _train_ours(
             cfg, run_dir, trial.eval_every, trial.curve_pairs
         )
+    return _evaluated(trial, cfg, policy_factory, summary, curve)
+
+
+def _trial_config(trial: Trial) -> Any:
+    from dronenav_mj.train import RunConfig
+
+    if "invalid" in trial.run:
+        raise ValueError(trial.run["invalid"])
+    cfg = RunConfig.from_dict(trial.run)
+    cfg.validate()
+    return cfg
+
+
+def _evaluated(
+    trial: Trial, cfg: Any, policy_factory: Callable, summary: dict, curve: dict
+) -> dict[str, Any]:
+    """A trained trial's result: its evaluations, summary and learning curve."""
     evals = {}
     for spec in trial.evals:
         evals[spec.name] = _strip(_evaluate(cfg, spec, policy_factory))
@@ -141,24 +147,38 @@ def _train_and_evaluate(trial: Trial, run_dir: Path) -> dict[str, Any]:
     }
 
 
-def _train_ours(
-    cfg: Any, run_dir: Path, eval_every: int, curve_pairs: list | None
-) -> tuple[Callable, dict, dict]:
-    """Train with train.train_run (resuming an interrupted run); greedy evaluation every
-    `eval_every` episodes on a separate env, logged as the `greedy_success` metrics column."""
-    from dronenav_mj.agents.registry import load_agent
+def _greedy_hook(
+    cfg: Any, eval_every: int, curve_pairs: list | None
+) -> tuple[Callable[[dict[str, Any], Any], None] | None, Callable[[], None]]:
+    """(hook, close): every `eval_every` episodes the hook evaluates the agent greedily on a
+    separate env and logs it as the `greedy_success` metrics column."""
     from dronenav_mj.evaluate import agent_policy, evaluate
-    from dronenav_mj.train import CHECKPOINT, env_from_config, partial_dir, train_run
+    from dronenav_mj.train import env_from_config
 
-    eval_env = env_from_config(cfg, start_goal="fixed") if eval_every else None
+    if not eval_every:
+        return None, lambda: None
+    eval_env = env_from_config(cfg, start_goal="fixed")
     pairs = [(tuple(s), tuple(g)) for s, g in curve_pairs] if curve_pairs else None
 
     def on_episode(row: dict[str, Any], agent: Any) -> None:
         row["greedy_success"] = math.nan
         if row["episode"] % eval_every == 0:
+            if callable(agent) and not hasattr(agent, "act"):
+                agent = agent()  # a lockstep lane hands over a factory
             res = evaluate(eval_env, agent_policy(agent), len(pairs) if pairs else 1, 0, pairs)
             row["greedy_success"] = float(res["success_rate"] == 1.0)
 
+    return on_episode, eval_env.close
+
+
+def _train_ours(
+    cfg: Any, run_dir: Path, eval_every: int, curve_pairs: list | None
+) -> tuple[Callable, dict, dict]:
+    """Train with train.train_run (resuming an interrupted run), with periodic greedy
+    evaluation (_greedy_hook)."""
+    from dronenav_mj.train import CHECKPOINT, partial_dir, train_run
+
+    on_episode, close = _greedy_hook(cfg, eval_every, curve_pairs)
     try:
         if not (run_dir / "agent.pt").is_file():
             if run_dir.exists():
@@ -168,16 +188,138 @@ def _train_ours(
                 None if resume else cfg,
                 run_dir,
                 progress=False,
-                on_episode=on_episode if eval_every else None,
+                on_episode=on_episode,
                 resume=resume,
             )
     finally:
-        if eval_env is not None:
-            eval_env.close()
+        close()
+    return _trained(run_dir)
+
+
+def _trained(run_dir: Path) -> tuple[Callable, dict, dict]:
+    """(policy factory, summary, learning curve) of a finished run directory."""
+    from dronenav_mj.agents.registry import load_agent
+    from dronenav_mj.evaluate import agent_policy
+
     summary = json.loads((run_dir / "summary.json").read_text())
     curve = learning_curve(_curve_points(run_dir / "metrics.csv"))
     agent = load_agent(run_dir / "agent.pt")
     return (lambda env: agent_policy(agent)), summary, curve
+
+
+def _error(name: str, tags: dict, exc: Exception) -> dict[str, Any]:
+    message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    return {
+        "name": name,
+        "error": f"{type(exc).__name__}: {message}",
+        "traceback": traceback.format_exc(limit=8),
+        "tags": tags,
+    }
+
+
+DEFAULT_GROUP_SIZE = 10
+"""Trials per lockstep group in reproduce and sweep (1: every trial on its own)."""
+
+
+def trial_units(dicts: list[dict[str, Any]], group_size: int) -> list[list[int]]:
+    """Trial indices in the units a backend runs: lockstep groups of up to `group_size`
+    trials that share algorithm, agent config and observation size, and single trials."""
+    from dronenav_mj.lockstep import group_key
+
+    if isinstance(group_size, bool) or not isinstance(group_size, int) or group_size < 1:
+        raise ValueError(f"group size must be a positive integer, got {group_size!r}")
+    groups: dict[Any, list[int]] = {}
+    units: list[list[int]] = []
+    for i, d in enumerate(dicts):
+        key = None
+        if group_size > 1:
+            try:
+                key = group_key(_trial_config(Trial.from_dict(d)))
+            except (ValueError, TypeError, KeyError):
+                key = None  # a bad trial runs alone and reports its error
+        if key is None:
+            units.append([i])
+            continue
+        members = groups.setdefault(key, [])
+        if not members:
+            units.append(members)
+        members.append(i)
+    out: list[list[int]] = []
+    for unit in units:
+        out += [unit[j : j + group_size] for j in range(0, len(unit), group_size)]
+    return out
+
+
+def run_unit(trial_dicts: list[dict[str, Any]], out_dir: str) -> list[dict[str, Any]]:
+    """Run a unit of trial_units: one trial as run_trial does, or a lockstep group."""
+    if len(trial_dicts) == 1:
+        return [run_trial(trial_dicts[0], out_dir)]
+    return run_group(trial_dicts, out_dir)
+
+
+def run_group(trial_dicts: list[dict[str, Any]], out_dir: str) -> list[dict[str, Any]]:
+    """Train the group's unfinished trials in lockstep, then evaluate each; finished trials
+    (result.json) are skipped and trained ones (agent.pt) only evaluated. A killed group
+    retrains its untrained trials from scratch, which gives the same numbers."""
+    import torch
+
+    from dronenav_mj.lockstep import train_group
+    from dronenav_mj.train import partial_dir, write_json
+
+    torch.set_num_threads(1)
+    trials = [Trial.from_dict(d) for d in trial_dicts]
+    root = Path(out_dir)
+    results: list[dict[str, Any] | None] = [None] * len(trials)
+    todo = []
+    for i, t in enumerate(trials):
+        path = root / t.name / "result.json"
+        if path.is_file():
+            results[i] = json.loads(path.read_text())
+        else:
+            todo.append(i)
+    t0 = time.perf_counter()
+    try:
+        cfgs = {i: _trial_config(trials[i]) for i in todo}
+        need = [i for i in todo if not (root / trials[i].name / "agent.pt").is_file()]
+        hooks = {
+            i: _greedy_hook(cfgs[i], trials[i].eval_every, trials[i].curve_pairs) for i in need
+        }
+        try:
+            for i in need:
+                for stale in (root / trials[i].name, partial_dir(root / trials[i].name)):
+                    if stale.exists():
+                        shutil.rmtree(stale)
+
+            def on_episode(lane: int, row: dict[str, Any], agent: Any) -> None:
+                hook = hooks[need[lane]][0]
+                if hook is not None:
+                    hook(row, agent)
+
+            if need:
+                train_group(
+                    [cfgs[i] for i in need],
+                    [root / trials[i].name for i in need],
+                    progress=False,
+                    on_episode=on_episode,
+                )
+        finally:
+            for _, close in hooks.values():
+                close()
+    except Exception as exc:  # the group's trials are recorded as failed; others go on
+        for i in todo:
+            results[i] = _error(trials[i].name, trials[i].tags, exc)
+        return [r for r in results if r is not None]
+    share = (time.perf_counter() - t0) / max(1, len(need))
+    for i in todo:
+        t1 = time.perf_counter()
+        try:
+            result = _evaluated(trials[i], cfgs[i], *_trained(root / trials[i].name))
+            result["trial_wall_s"] = share + time.perf_counter() - t1
+            write_json(root / trials[i].name / "result.json", result)
+            results[i] = json.loads((root / trials[i].name / "result.json").read_text())
+        except Exception as exc:
+            results[i] = _error(trials[i].name, trials[i].tags, exc)
+    return [r for r in results if r is not None]
 
 
 def _curve_points(metrics: Path) -> list[tuple[int, int, float, bool]]:
@@ -227,10 +369,13 @@ def run_trials(
     address: str | None = None,
     progress: bool = True,
     on_result: Callable[[dict[str, Any]], None] | None = None,
+    group_size: int = 1,
 ) -> list[dict[str, Any]]:
     """Run every trial (skipping completed ones); results in the order of `trials`.
 
-    `on_result` sees each result as it arrives (in completion order)."""
+    Trials that can share a lockstep group are run in groups of up to `group_size`
+    (trial_units); a unit is what a worker or a Ray task runs. `on_result` sees each result
+    as it arrives (in completion order)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r} (choose from local, ray)")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -241,9 +386,10 @@ def run_trials(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     dicts = [t.to_dict() for t in trials]
+    units = trial_units(dicts, group_size)
     if backend == "ray":
-        return _run_ray(dicts, str(out_dir), address, progress, on_result)
-    return _run_local(dicts, str(out_dir), workers, progress, on_result)
+        return _run_ray(dicts, units, str(out_dir), address, progress, on_result)
+    return _run_local(dicts, units, str(out_dir), workers, progress, on_result)
 
 
 class EpisodeProgress:
@@ -307,16 +453,26 @@ class EpisodeProgress:
 
 
 def _run_local(
-    dicts: list[dict], out_dir: str, workers: int, progress: bool, on_result: Callable | None
+    dicts: list[dict],
+    units: list[list[int]],
+    out_dir: str,
+    workers: int,
+    progress: bool,
+    on_result: Callable | None,
 ) -> list[dict]:
     results: list[dict | None] = [None] * len(dicts)
     bar = EpisodeProgress(dicts, out_dir, progress, "episodes")
-    if workers == 1:
-        for i, d in enumerate(dicts):
-            results[i] = run_trial(d, out_dir)
+
+    def record(unit: list[int], unit_results: list[dict]) -> None:
+        for i, result in zip(unit, unit_results):
+            results[i] = result
             bar.finished(i)
             if on_result is not None:
-                on_result(results[i])
+                on_result(result)
+
+    if workers == 1:
+        for unit in units:
+            record(unit, run_unit([dicts[i] for i in unit], out_dir))
     else:
         import multiprocessing as mp
 
@@ -326,15 +482,13 @@ def _run_local(
             initializer=_exit_with_parent,
             initargs=(os.getpid(),),
         ) as pool:
-            pending = {pool.submit(run_trial, d, out_dir): i for i, d in enumerate(dicts)}
+            pending = {
+                pool.submit(run_unit, [dicts[i] for i in unit], out_dir): unit for unit in units
+            }
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
-                    i = pending.pop(fut)
-                    results[i] = fut.result()
-                    bar.finished(i)
-                    if on_result is not None:
-                        on_result(results[i])
+                    record(pending.pop(fut), fut.result())
     bar.close()
     return [r for r in results if r is not None]
 
@@ -356,7 +510,12 @@ def _exit_with_parent(parent: int, poll_s: float = 0.5) -> None:
 
 
 def _run_ray(
-    dicts: list[dict], out_dir: str, address: str | None, progress: bool, on_result: Callable | None
+    dicts: list[dict],
+    units: list[list[int]],
+    out_dir: str,
+    address: str | None,
+    progress: bool,
+    on_result: Callable | None,
 ) -> list[dict]:
     try:
         import ray
@@ -373,19 +532,20 @@ def _run_ray(
         ray.init(**kwargs)
         started = True
     try:
-        remote = ray.remote(num_cpus=1)(run_trial)
-        refs = [remote.remote(d, out_dir) for d in dicts]
-        index = {ref: i for i, ref in enumerate(refs)}
+        remote = ray.remote(num_cpus=1)(run_unit)
+        refs = [remote.remote([dicts[i] for i in unit], out_dir) for unit in units]
+        index = {ref: unit for ref, unit in zip(refs, units)}
         results: list[dict | None] = [None] * len(dicts)
         bar = EpisodeProgress(dicts, out_dir, progress, "episodes (ray)")
         remaining = list(refs)
         while remaining:
             done, remaining = ray.wait(remaining, num_returns=1)
             for ref in done:
-                results[index[ref]] = ray.get(ref)
-                bar.finished(index[ref])
-                if on_result is not None:
-                    on_result(results[index[ref]])
+                for i, result in zip(index[ref], ray.get(ref)):
+                    results[i] = result
+                    bar.finished(i)
+                    if on_result is not None:
+                        on_result(result)
         bar.close()
         return [r for r in results if r is not None]
     finally:

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from dronenav_mj.experiments.runner import EvalSpec, Trial, run_trials
+from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE, EvalSpec, Trial, run_trials
 
 SWEEP_KEYS = {
     "algos",
@@ -167,8 +167,11 @@ def run_sweep(
     workers: int = 1,
     address: str | None = None,
     progress: bool = True,
+    group_size: int = DEFAULT_GROUP_SIZE,
 ) -> dict[str, Any]:
-    """Run a sweep file into `out`: one directory per trial, then sweep.json and sweep.md."""
+    """Run a sweep file into `out`: one directory per trial, then sweep.json and sweep.md.
+
+    Trials that share shapes train in lockstep groups of up to `group_size`."""
     from dronenav_mj.agents.base import atomic_write_bytes
     from dronenav_mj.experiments.reproduce import _without_timing, machines
     from dronenav_mj.train import write_json
@@ -178,7 +181,9 @@ def run_sweep(
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: exists and is not a directory")
     trials = sweep_trials(spec)
-    results = run_trials(trials, out / "trials", backend, workers, address, progress)
+    results = run_trials(
+        trials, out / "trials", backend, workers, address, progress, group_size=group_size
+    )
     table = sweep_table(results)
     errors = [{"name": r["name"], "error": r["error"]} for r in results if "error" in r]
     payload = {
