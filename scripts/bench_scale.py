@@ -10,8 +10,10 @@ meaningful when other jobs share the cores.
 
 Section `batched_physics`: physics steps/s (summed over the copies: every copy's
 `info["physics_steps"]`) of QuadNavVectorEnv(B) on paper10 under random actions against one
-QuadNavEnv under the same policy, and against raw `mj_step` (5 substeps per call, constant hover
-controls) on the vector env's own batch models in this thread: the ceiling for the batch.
+QuadNavEnv under the same policy (`batched_physics_vs_single`: wall-clock ratio per B, the vector
+env stepping its models on every core; `batched_physics_1thread_vs_single`: on one thread), and
+against raw `mj_step` (5 substeps per call, constant hover controls) on the vector env's own
+batch models in this thread.
 """
 
 from __future__ import annotations
@@ -118,11 +120,13 @@ def print_vector_grid(result: dict) -> None:
     print(f"goal >= 10 M env steps/s at B={big}: {goal}")
 
 
-def batched_physics_rate(num_envs: int, seconds: float, map: str = PHYSICS_MAP) -> tuple:
+def batched_physics_rate(
+    num_envs: int, seconds: float, map: str = PHYSICS_MAP, threads: int | None = None
+) -> tuple:
     """Physics steps/s (wall, CPU) of QuadNavVectorEnv(num_envs) under random actions."""
     from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
 
-    env = QuadNavVectorEnv(num_envs, map)
+    env = QuadNavVectorEnv(num_envs, map, threads=threads)
     env.reset(seed=0)
     rng = np.random.default_rng(0)
 
@@ -181,11 +185,17 @@ def raw_mj_step_rate(num_envs: int, seconds: float, map: str = PHYSICS_MAP) -> t
 def bench_batched_physics(seconds: float = 1.0, sizes: tuple[int, ...] = PHYSICS_SIZES) -> dict:
     """QuadNavVectorEnv physics steps/s per B vs one QuadNavEnv and vs raw mj_step."""
     single, single_cpu = single_physics_rate(seconds)
-    batched, batched_cpu, raw, raw_cpu = {}, {}, {}, {}
+    batched, batched_cpu, raw, raw_cpu, one, one_cpu = {}, {}, {}, {}, {}, {}
     for b in sizes:
         batched[str(b)], batched_cpu[str(b)] = batched_physics_rate(b, seconds)
+        one[str(b)], one_cpu[str(b)] = batched_physics_rate(b, seconds, threads=1)
         raw[str(b)], raw_cpu[str(b)] = raw_mj_step_rate(b, seconds)
     return {
+        "batched_physics_vs_single": {b: rate / single for b, rate in batched.items()},
+        "batched_physics_threads": len(os.sched_getaffinity(0))
+        if hasattr(os, "sched_getaffinity")
+        else 1,
+        "batched_physics_1thread_vs_single": {b: rate / single for b, rate in one.items()},
         "physics_map": PHYSICS_MAP,
         "batched_physics_B": list(sizes),
         "single_physics_steps_per_s": single,
@@ -194,6 +204,8 @@ def bench_batched_physics(seconds: float = 1.0, sizes: tuple[int, ...] = PHYSICS
         "single_physics_cpu_steps_per_s": single_cpu,
         "batched_physics_cpu_steps_per_s": batched_cpu,
         "raw_mj_step_cpu_per_s": raw_cpu,
+        "batched_physics_1thread_steps_per_s": one,
+        "batched_physics_1thread_cpu_steps_per_s": one_cpu,
     }
 
 
@@ -215,6 +227,15 @@ def print_batched_physics(result: dict) -> None:
             f"{f'QuadNavVectorEnv B={b}':<30} {rate:>12,.0f} {cpu:>12,.0f} "
             f"{cpu / single_cpu:>13.2f}x {cpu / raw:>10.2f}x"
         )
+    for b, rate in result["batched_physics_1thread_steps_per_s"].items():
+        cpu = result["batched_physics_1thread_cpu_steps_per_s"][b]
+        print(
+            f"{f'  the same, 1 thread, B={b}':<30} {rate:>12,.0f} {cpu:>12,.0f} "
+            f"{cpu / single_cpu:>13.2f}x"
+        )
+    threads = result["batched_physics_threads"]
+    walls = ", ".join(f"B={b}: {r:.2f}x" for b, r in result["batched_physics_vs_single"].items())
+    print(f"batched physics vs single env, wall clock, {threads} threads: {walls}")
     for b, rate in result["raw_mj_step_per_s"].items():
         cpu = result["raw_mj_step_cpu_per_s"][b]
         print(
