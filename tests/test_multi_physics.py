@@ -73,3 +73,15 @@ def test_video_of_a_flight(tmp_path):
     out = record_flight(env, [[3, 2], [0, 0]], tmp_path / "f.gif", fps=5, size=(64, 48))
     assert out["frames"] >= 3 and (tmp_path / "f.gif").stat().st_size > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.gif"]
+
+
+def test_swapping_drones_never_reach_the_cell_a_third_drone_enters():
+    # drone_0 (1,1) and drone_1 (2,1) swap; drone_2 comes down from (1,2) into (1,1):
+    # the swappers meet on their edge, so drone_2 arrives in an empty cell, in both worlds
+    grid = parse_text("....\n....\n....\n....\nagent: 1,1 3,1\nagent: 2,1 0,1\nagent: 1,2 1,0\n")
+    traces = [
+        replay(dronenav_mj.parallel_env(map=grid, world=w), [[3, 2, 1]])
+        for w in ("grid", "physics")
+    ]
+    assert traces[0] == traces[1]
+    assert traces[0][0]["drone_2"][0] == "move" and traces[0][0]["drone_0"][0] == "collision"

@@ -216,13 +216,22 @@ class MultiTask:
     def drone_conflicts(
         self, cells: np.ndarray, nxt: np.ndarray, code: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Vertex and swap conflicts among the drones still flying: a collision for each of them."""
+        """Vertex and swap conflicts among the drones still flying: a collision for each of them.
+
+        Two swapping drones meet on the edge between their cells and never reach the other's
+        cell, so a drone in a swap conflict takes part in no vertex conflict (as in physics).
+        """
         k = cells.shape[1]
         flying = (code != RESET) & (code != COLLISION)
         pair = flying[:, :, None] & flying[:, None, :] & ~np.eye(k, dtype=bool)[None]
-        vertex = nxt[:, :, None] == nxt[:, None, :]
-        swap = (nxt[:, :, None] == cells[:, None, :]) & (cells[:, :, None] == nxt[:, None, :])
-        hit = pair & (vertex | swap)
+        swap = (
+            pair & (nxt[:, :, None] == cells[:, None, :]) & (cells[:, :, None] == nxt[:, None, :])
+        )
+        arrives = ~swap.any(axis=2)
+        vertex = (
+            pair & (nxt[:, :, None] == nxt[:, None, :]) & arrives[:, :, None] & arrives[:, None, :]
+        )
+        hit = vertex | swap
         code = np.where(hit.any(axis=2), COLLISION, code)
         return code, nxt, hit
 

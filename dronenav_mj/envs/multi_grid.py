@@ -6,7 +6,8 @@ collision for each drone in it (the collision reward, terminated, `info["collisi
 names the other drones); pillars, off-grid moves and step costs are the single drone's; a drone
 reaching its goal gets the goal reward and leaves the map; an episode ends when no drone is
 left or at the time limit. A drone that flies into a pillar is out of the step before the
-others are compared, so it conflicts with no drone.
+others are compared, so it conflicts with no drone; two swapping drones meet on their edge, so
+neither takes part in a vertex conflict in the cell it was heading for.
 """
 
 from __future__ import annotations
