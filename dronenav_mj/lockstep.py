@@ -53,6 +53,12 @@ def lockstep_problem(cfg: RunConfig) -> str | None:
         return "lockstep training covers the grid world"
     if cfg.num_envs != 1:
         return "lockstep training gives each run one env (num_envs 1)"
+    if cfg.env.get("slip"):
+        return "slip draws from each env's generator every step (lanes would share one)"
+    from dronenav_mj.maps import load_map
+
+    if load_map(cfg.map, cfg.start, cfg.goal).movers:
+        return "maps with movers train one run at a time"
     if cfg.algo in TABULAR_ALGOS:
         return None
     if cfg.algo not in DQN_ALGOS:

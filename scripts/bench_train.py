@@ -93,6 +93,41 @@ def lockstep(
     return sum(r[-1]["env_steps"] for r in rows), wall, dict(timer.total), learner.updates
 
 
+def update_only(ks: list[int], reps: int = 5, calls: int = 50) -> dict[str, float]:
+    """Median µs of one DQN update (single DQNAgent vs BatchedDQN at each K), interleaved."""
+    import numpy as np
+
+    from dronenav_mj.agents.batched_dqn import BatchedDQN
+    from dronenav_mj.agents.dqn import DQNAgent, DQNConfig
+
+    spec = EnvSpec.of_env(env_from_config(_cfg(0, 1, 0)))
+    cfg = DQNConfig(learning_starts=10**9)  # fill the replay without learning
+    rng = np.random.default_rng(0)
+
+    def fill(observe: Any, k: int) -> None:
+        for _ in range(1000):
+            o = rng.random((k, spec.obs_dim), dtype=np.float32)
+            n = rng.random((k, spec.obs_dim), dtype=np.float32)
+            observe(o, rng.integers(0, 4, k), rng.standard_normal(k), n, rng.random(k) < 0.1)
+
+    one = DQNAgent(spec, cfg, seed=0)
+    fill(
+        lambda o, a, r, n, d: one.observe(o[0], int(a[0]), float(r[0]), n[0], bool(d[0]), False), 1
+    )
+    learners = {"single": one}
+    for k in ks:
+        learners[str(k)] = BatchedDQN([spec] * k, cfg, list(range(k)))
+        fill(lambda o, a, r, n, d, b=learners[str(k)]: b.observe(o, a, r, n, d, d & False), k)
+    times: dict[str, list[float]] = defaultdict(list)
+    for _ in range(reps):
+        for name, learner in learners.items():
+            t0 = time.perf_counter()
+            for _ in range(calls):
+                learner._learn()
+            times[name].append((time.perf_counter() - t0) / calls * 1e6)
+    return {name: float(np.median(v)) for name, v in times.items()}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=40, help="episodes per run")
@@ -149,6 +184,12 @@ def main() -> None:
         f"\nK={big} without gradient clipping: {steps_nc / wall_nc:.0f} steps/s "
         f"({steps_nc / wall_nc / result['lockstep_steps_per_s'][str(big)]:.2f}x with clipping)"
     )
+    us = update_only(ks)
+    result["update_us"] = us
+    print("\none update (forward, target, backward, clipping, fused Adam), median µs:")
+    for name, value in us.items():
+        k = 1 if name == "single" else int(name)
+        print(f"  {name:>6}: {value:>8.0f} µs  ({k * us['single'] / value:.2f}x single per run)")
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(result, fh, indent=2)

@@ -11,7 +11,14 @@ import torch
 from dronenav_mj.agents.base import EnvSpec, load_checkpoint
 from dronenav_mj.agents.registry import make_agent
 from dronenav_mj.cli import main
-from dronenav_mj.lockstep import fit_lockstep, make_learner, parse_seeds, train_group
+from dronenav_mj.lockstep import (
+    fit_lockstep,
+    lockstep_problem,
+    make_learner,
+    parse_seeds,
+    train_group,
+    train_seeds,
+)
 from dronenav_mj.train import RunConfig, env_from_config, fit, train_run
 
 
@@ -135,6 +142,16 @@ def test_train_seeds_writes_ordinary_run_dirs(tmp_path, capsys):
     for name, tensor in ref["online"].items():
         assert torch.equal(lock["online"][name], tensor), name
     assert json.loads((out / "seed-3" / "config.json").read_text())["seed"] == 3
+
+
+def test_runs_that_cannot_share_updates_train_alone(tmp_path):
+    """An algorithm without a lockstep learner, or slip, gives ordinary runs one by one."""
+    assert lockstep_problem(_cfg("anidvn", 0, 5)) is not None
+    assert lockstep_problem(_cfg("qlearning", 0, 5, env={"slip": 0.1})) is not None
+    nstep = _cfg("dqn", 0, 5, agent={"n_step": "3", "learning_starts": "10"})
+    assert "n-step" in lockstep_problem(nstep)
+    summaries = train_seeds(_cfg("ac", 0, 3), [0, 1], tmp_path / "ac", progress=False)
+    assert sorted(summaries) == [0, 1] and (tmp_path / "ac" / "seed-1" / "agent.pt").is_file()
 
 
 @pytest.mark.parametrize(
