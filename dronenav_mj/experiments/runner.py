@@ -483,7 +483,8 @@ def _run_local(
             initargs=(os.getpid(),),
         ) as pool:
             pending = {
-                pool.submit(run_unit, [dicts[i] for i in unit], out_dir): unit for unit in units
+                pool.submit(run_unit, [dicts[i] for i in unit], out_dir): unit
+                for unit in sorted(units, key=lambda u: -_cost(dicts, u))
             }
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
@@ -491,6 +492,20 @@ def _run_local(
                     record(pending.pop(fut), fut.result())
     bar.close()
     return [r for r in results if r is not None]
+
+
+def _cost(dicts: list[dict], unit: list[int]) -> float:
+    """A rough training cost of a unit, so the pool starts the longest ones first."""
+    total = 0.0
+    for i in unit:
+        run = dicts[i]["run"]
+        weight = 1.0 if run.get("algo") == "qlearning" else 10.0
+        total += (
+            weight
+            * float(run.get("episodes", 1))
+            * (20.0 if run.get("world") == "physics" else 1.0)
+        )
+    return total
 
 
 def _exit_with_parent(parent: int, poll_s: float = 0.5) -> None:
