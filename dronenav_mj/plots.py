@@ -32,6 +32,7 @@ FIGURES = (
 COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22")
 HIT_COLOR = "#d62728"
 PILLAR_COLOR = "#4a4a55"
+MOVER_COLOR = "#e68c1e"
 MAX_STEP_LABELS = 40
 DPI = 110
 
@@ -381,6 +382,10 @@ def _draw_map(ax: Any, grid: GridMap, start: Cell, goal: Cell, radius: float = 0
     ax.set_facecolor("#f4f4f0")
     for x, y in grid.obstacles:
         ax.add_patch(Circle((x, y), radius, color=PILLAR_COLOR, zorder=2))
+    for route in grid.movers:  # the route as a dashed loop, the step-0 cell as a pillar
+        loop = np.array([*route, route[0]], dtype=float)
+        ax.plot(loop[:, 0], loop[:, 1], "--", color=MOVER_COLOR, linewidth=1.0, zorder=2)
+        ax.add_patch(Circle(route[0], radius, color=MOVER_COLOR, alpha=0.8, zorder=2))
     ax.add_patch(
         Rectangle((start[0] - 0.4, start[1] - 0.4), 0.8, 0.8, color="#f2c46d", alpha=0.8, zorder=1)
     )

@@ -373,3 +373,5 @@ def test_cli_routes_slip_and_hover_and_shows_movers(tmp_path, capsys) -> None:
     assert info["optimal_length"] == 8 and info["optimal_path"][0] == [1, 1]
     assert info["movers"] == [[[2, 3], [2, 2], [2, 2]]]
     assert main(["train", "--map", str(path), "--set", "slip=2", "--out", str(tmp_path / "x")]) == 2
+    assert main(["plot", str(out), "--out", str(tmp_path / "figs")]) == 0  # movers drawn
+    assert (tmp_path / "figs" / "fig2_path.png").stat().st_size > 0
