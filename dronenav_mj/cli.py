@@ -553,7 +553,11 @@ def cmd_train(args: argparse.Namespace) -> int:
     from dronenav_mj.train import train_run
 
     torch.set_num_threads(1)
+    if args.group_size is not None and args.seeds is None:
+        raise UserError("--group-size applies to --seeds runs only")
     if args.resume is not None:
+        if args.seeds is not None:
+            raise UserError("--resume continues one run: resume each OUT/seed-S of --seeds alone")
         if args.out is not None or args.config is not None or args.overrides:
             raise UserError(
                 "--resume continues a run as it was configured: give no --out, --config or --set"

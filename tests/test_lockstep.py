@@ -155,6 +155,21 @@ def test_runs_that_cannot_share_updates_train_alone(tmp_path):
 
 
 @pytest.mark.parametrize(
+    "extra,message",
+    [
+        (["--seeds", "0,x"], "'x' is not a seed"),
+        (["--seed", "1", "--seeds", "0,3"], "--seed or --seeds"),
+        (["--group-size", "2"], "--seeds runs only"),
+    ],
+)
+def test_train_seeds_bad_input_is_one_line(tmp_path, capsys, extra, message):
+    code = main(["train", "--episodes", "2", "--out", str(tmp_path / "o"), *extra])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
     "text,seeds", [("0,3", [0, 3]), ("0-3", [0, 1, 2, 3]), ("2-3,7", [2, 3, 7]), ("5", [5])]
 )
 def test_parse_seeds(text, seeds):
