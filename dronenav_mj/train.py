@@ -43,6 +43,7 @@ PHYSICS_ENV_KEYS: dict[str, Any] = {
     "control_hz": 100,
     "drag_xy": 0.0,
     "drag_z": 0.0,
+    "ground_effect": False,
 }
 
 

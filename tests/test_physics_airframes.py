@@ -10,7 +10,7 @@ import pytest
 
 from dronenav_mj.envs.physics import QuadNavEnv
 from dronenav_mj.maps import load_map
-from dronenav_mj.sim.airframe import AIRFRAMES
+from dronenav_mj.sim.airframe import AIRFRAMES, ground_effect_gain
 from dronenav_mj.sim.control import QuadController
 from dronenav_mj.sim.estimate import filter_gain
 from dronenav_mj.sim.scene import MODELS_DIR, build_scene, cell_centre, flight_config
@@ -150,3 +150,23 @@ def test_the_estimate_filters_sensor_noise_and_is_exact_without_it() -> None:
             assert info["settled"]  # the settle test reads the estimate: noise does not hide it
         errors[noise] = max(err)
     assert errors[0.0] < 1e-6 and errors[0.1] < 0.04  # 0.1 m noise, a few cm of estimate error
+
+
+def test_ground_effect_is_cheeseman_bennett_on_the_thrust_and_off_by_default() -> None:
+    assert ground_effect_gain(0.023, 0.023) == pytest.approx(16 / 15)
+    assert ground_effect_gain(0.001, 0.023) == ground_effect_gain(0.023, 0.023)  # clamped
+    assert 1.0 < ground_effect_gain(0.5, 0.023) < 1.001
+    env = QuadNavEnv("open10", airframe="cf2", altitude=0.3, ground_effect=True)
+    env.reset(seed=0)
+    seen = []
+    body = env.scene.drone_body
+    env._tick_hook = lambda e: seen.append(
+        (e.data.xfrc_applied[body, :3].copy(), e.data.ctrl.copy(), e.data.qpos[:7].copy())
+    )
+    env.step(3)
+    for (force, ctrl, _), (_, _, qpos) in zip(seen[1:], seen[:-1]):
+        rot = np.zeros(9)
+        mujoco.mju_quat2Mat(rot, qpos[3:])
+        b3 = rot.reshape(3, 3)[:, 2]
+        want = (ground_effect_gain(qpos[2], 0.023) - 1.0) * ctrl.sum() * b3
+        assert np.allclose(force, want, rtol=1e-9, atol=1e-15) and force[2] > 0

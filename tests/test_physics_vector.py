@@ -291,13 +291,15 @@ def test_disabled_autoreset_partial_reset_and_errors() -> None:
         QuadNavVectorEnv(2, "physics5", render_mode="rgb_array")
 
 
-def test_cf2_drag_noise_and_peer_rates_replay_single_envs_exactly() -> None:
+def test_cf2_drag_ground_effect_noise_and_peer_rates_replay_single_envs_exactly() -> None:
     kw = {
         "airframe": "cf2",
         "physics_hz": 240,
         "control_hz": 48,
         "drag_xy": 5.56e-3,
         "drag_z": 6.25e-3,
+        "ground_effect": True,
+        "altitude": 0.3,
         "sensor_noise": 0.01,
         "gains": ControlGains(ki_xy=60.0),
     }

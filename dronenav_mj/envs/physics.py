@@ -136,6 +136,7 @@ class QuadNavEnv(gym.Env):
         control_hz: int = 100,
         drag_xy: float = 0.0,
         drag_z: float = 0.0,
+        ground_effect: bool = False,
         render_width: int = 640,
         render_height: int = 480,
         render_camera: str = "overview",
@@ -152,6 +153,9 @@ class QuadNavEnv(gym.Env):
         self.max_action_time = _check_scalar("max_action_time", max_action_time)
         self.drag_xy = _check_scalar("drag_xy", drag_xy)
         self.drag_z = _check_scalar("drag_z", drag_z)
+        if not isinstance(ground_effect, bool):
+            raise ValueError(f"ground_effect must be true or false, got {ground_effect!r}")
+        self.ground_effect = ground_effect
         if gains is not None and not isinstance(gains, ControlGains):
             raise ValueError(f"gains must be a ControlGains, got {type(gains).__name__}")
         for name, value in (("render_width", render_width), ("render_height", render_height)):
@@ -180,6 +184,7 @@ class QuadNavEnv(gym.Env):
 
         config, self.substeps = flight_config(airframe, cell_size, altitude, physics_hz, control_hz)
         self.airframe = config.airframe
+        self._rotor_radius = get_airframe(config.airframe).rotor_radius
         self.physics_hz, self.control_hz = int(physics_hz), int(control_hz)
         self.scene = build_scene(self.grid, config)
         self.cell_size = self.scene.config.cell_size
@@ -394,7 +399,8 @@ class QuadNavEnv(gym.Env):
         gusts = self._gust_noise(max_ticks)
         gain, half_dt = self._filter_gain, 0.5 * self.control_dt
         drag_xy, drag_dz = self.drag_xy, self.drag_z - self.drag_xy
-        drag = bool(drag_xy or drag_dz)
+        ground, rotor_r = self.ground_effect, self._rotor_radius
+        aero = bool(drag_xy or drag_dz or ground)
         hx, hy, hz = self._estimate
         lvx = lvy = lvz = 0.0
         gx, gy = self._gust_xy
@@ -440,20 +446,33 @@ class QuadNavEnv(gym.Env):
             )
             if (settled and not hold and tick >= min_ticks) or tick == max_ticks:
                 break
-            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = command(mx, my, mz, q, v, tx, ty, tz)
+            f0, f1, f2, f3 = command(mx, my, mz, q, v, tx, ty, tz)
+            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = f0, f1, f2, f3
             if movers is not None:
                 movers.move(mocap_pos, (tick + 1) * dt)
             if gusts is not None:
                 ux, uy = gusts[tick]
                 gx = gx * decay + ux
                 gy = gy * decay + uy
-            if drag:  # linear body drag −R·D·Rᵀ·v = −d_xy·v − (d_z − d_xy)·(b3·v)·b3
+            if aero:  # linear body drag −R·D·Rᵀ·v = −d_xy·v − (d_z − d_xy)·(b3·v)·b3
                 b3x, b3y = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx)
                 b3z = 1.0 - 2.0 * (qx * qx + qy * qy)
                 along = drag_dz * (b3x * v[0] + b3y * v[1] + b3z * v[2])
-                xfrc[0] = wind_x + gx - (drag_xy * v[0] + along * b3x)
-                xfrc[1] = wind_y + gy - (drag_xy * v[1] + along * b3y)
-                xfrc[2] = -(drag_xy * v[2] + along * b3z)
+                fx = wind_x + gx
+                fy = wind_y + gy
+                fz = 0.0
+                fx -= drag_xy * v[0] + along * b3x
+                fy -= drag_xy * v[1] + along * b3y
+                fz -= drag_xy * v[2] + along * b3z
+                if ground:  # ground_effect_gain of the hub height, on the thrust along b3
+                    height = pz if pz > rotor_r else rotor_r
+                    ratio = rotor_r / (4.0 * height)
+                    ratio *= ratio
+                    extra = (1.0 / (1.0 - ratio) - 1.0) * (f0 + f1 + f2 + f3)
+                    fx += extra * b3x
+                    fy += extra * b3y
+                    fz += extra * b3z
+                xfrc[0], xfrc[1], xfrc[2] = fx, fy, fz
             elif gusts is not None:
                 xfrc[0] = wind_x + gx
                 xfrc[1] = wind_y + gy

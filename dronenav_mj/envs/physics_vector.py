@@ -169,6 +169,7 @@ class QuadNavVectorEnv(VectorEnv):
         control_hz: int = 100,
         drag_xy: float = 0.0,
         drag_z: float = 0.0,
+        ground_effect: bool = False,
         worlds_per_model: int = DEFAULT_WORLDS_PER_MODEL,
         threads: int | None = None,
         render_mode: str | None = None,
@@ -193,6 +194,9 @@ class QuadNavVectorEnv(VectorEnv):
         self.max_action_time = _check_scalar("max_action_time", max_action_time)
         self.drag_xy = _check_scalar("drag_xy", drag_xy)
         self.drag_z = _check_scalar("drag_z", drag_z)
+        if not isinstance(ground_effect, bool):
+            raise ValueError(f"ground_effect must be true or false, got {ground_effect!r}")
+        self.ground_effect = ground_effect
         if gains is not None and not isinstance(gains, ControlGains):
             raise ValueError(f"gains must be a ControlGains, got {type(gains).__name__}")
         self.task = mdp.NavTask(
@@ -236,6 +240,7 @@ class QuadNavVectorEnv(VectorEnv):
         """Worker threads stepping models beside the main thread (mj_step releases the GIL)."""
         cfg, self.substeps = flight_config(airframe, cell_size, altitude, physics_hz, control_hz)
         self.airframe = cfg.airframe
+        self._rotor_radius = get_airframe(cfg.airframe).rotor_radius
         self.physics_hz, self.control_hz = int(physics_hz), int(control_hz)
         self.scene: BatchScene = build_batch_scene(self.grid, k, cfg)
         self.cell_size = cfg.cell_size
@@ -713,7 +718,7 @@ class QuadNavVectorEnv(VectorEnv):
                     g = work["gust"][:n]
                     g *= decay
                     g += work["gusts"][:n, tick]
-                force = self._external_force(q, v, work, n, gusts is not None)
+                force = self._external_force(q, v, forces, work, n, gusts is not None)
                 used = -(-n // k)
                 for c, lo in enumerate(range(0, n, k)):
                     slots, hi = self._slots[c], min(n, lo + k)
@@ -747,12 +752,12 @@ class QuadNavVectorEnv(VectorEnv):
             future.result()
 
     def _external_force(
-        self, q: np.ndarray, v: np.ndarray, work: dict, n: int, gusty: bool
+        self, q: np.ndarray, v: np.ndarray, forces: np.ndarray, work: dict, n: int, gusty: bool
     ) -> np.ndarray | None:
-        """Wind, gust and body drag on slots 0..n-1 as QuadNavEnv._fly computes them: (n, 2) or
-        (n, 3) with drag; None when nothing changes between ticks."""
+        """Wind, gust, body drag and ground effect on slots 0..n-1 as QuadNavEnv._fly computes
+        them: (n, 2), or (n, 3) with drag or ground effect; None when nothing changes."""
         drag_xy, drag_dz = self.drag_xy, self.drag_z - self.drag_xy
-        if not (drag_xy or drag_dz):
+        if not (drag_xy or drag_dz or self.ground_effect):
             return work["wind"][:n] + work["gust"][:n] if gusty else None
         qw, qx, qy, qz = q[:, 3], q[:, 4], q[:, 5], q[:, 6]
         b3 = np.empty((n, 3))
@@ -765,8 +770,19 @@ class QuadNavVectorEnv(VectorEnv):
         drag = drag_xy * lin + along[:, None] * b3
         force = np.empty((n, 3))
         force[:, :2] = work["wind"][:n] + work["gust"][:n]
-        force[:, :2] -= drag[:, :2]
-        force[:, 2] = -drag[:, 2]
+        force[:, 2] = 0.0
+        force -= drag
+        if self.ground_effect:  # ground_effect_gain of the hub height, on the thrust along b3
+            r = self._rotor_radius
+            height = np.maximum(q[:, 2], r)
+            ratio = r / (4.0 * height)
+            ratio *= ratio
+            extra = 1.0 / (1.0 - ratio) - 1.0
+            thrust = forces[0] + forces[1]
+            thrust += forces[2]
+            thrust += forces[3]
+            extra *= thrust
+            force += extra[:, None] * b3
         return force
 
     def _measure(self, q: np.ndarray, v: np.ndarray, work: dict, tick: int) -> np.ndarray:

@@ -28,6 +28,8 @@ class Airframe:
     """Default cell size (m) of its world."""
     altitude: float
     """Default flight altitude (m)."""
+    rotor_radius: float
+    """Prop radius (m), for the ground effect."""
     drag: tuple[float, float] | None
     """Published linear body drag (x/y, z) in N·s/m, for `drag_xy`/`drag_z` (None: no figures)."""
 
@@ -40,6 +42,7 @@ AIRFRAMES: dict[str, Airframe] = {
         gains=ControlGains(),
         cell_size=1.0,
         altitude=1.0,
+        rotor_radius=0.06,
         drag=None,
     ),
     "cf2": Airframe(
@@ -49,6 +52,7 @@ AIRFRAMES: dict[str, Airframe] = {
         gains=ControlGains(),
         cell_size=0.3,
         altitude=0.5,
+        rotor_radius=0.023,
         drag=(5.56e-3, 6.25e-3),
     ),
 }
@@ -62,3 +66,10 @@ def get_airframe(name: object) -> Airframe:
     if not isinstance(name, str) or name not in AIRFRAMES:
         raise ValueError(f"unknown airframe {name!r} (choose from {', '.join(AIRFRAMES)})")
     return AIRFRAMES[name]
+
+
+def ground_effect_gain(height: float, rotor_radius: float) -> float:
+    """Cheeseman–Bennett thrust ratio in/out of ground effect, 1/(1 − (r/4h)²), h clamped ≥ r."""
+    h = height if height > rotor_radius else rotor_radius
+    ratio = rotor_radius / (4.0 * h)
+    return 1.0 / (1.0 - ratio * ratio)
