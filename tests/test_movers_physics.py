@@ -110,8 +110,27 @@ def test_vector_physics_slips_and_hovers_like_single_envs() -> None:
     singles = [QuadNavEnv("physics5", **kw) for _ in range(3)]
     actions = np.random.default_rng(6).integers(0, 5, size=(10, 3))
     replay(vec, singles, actions, seed=3)
-    with pytest.raises(ValueError, match="does not fly mover maps yet"):
-        QuadNavVectorEnv(2, HOLD)
+
+
+@pytest.mark.parametrize("mode", ["NextStep", "SameStep"])
+def test_vector_physics_flies_movers_like_single_envs(mode) -> None:
+    from test_physics_vector import replay
+
+    from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
+
+    grid = load_map("random:6:0.1:2:3")
+    kw = {"slip": 0.2, "obs_mode": "relative"}
+    vec = QuadNavVectorEnv(4, grid, worlds_per_model=2, autoreset_mode=mode, **kw)
+    singles = [QuadNavEnv(grid, **kw) for _ in range(4)]
+    actions = np.random.default_rng(7).integers(0, 4, size=(14, 4))
+    replay(vec, singles, actions, seed=1)  # every step equal, movers' contacts included
+    vec.reset(seed=1)
+    hits = []
+    for a in actions:
+        info = vec.step(a)[-1]
+        info = info.get("final_info", info) if mode == "SameStep" else info
+        hits += [n for n, m in zip(info["collision_with"], info["_collision_with"]) if m and n]
+    assert sum(str(n).startswith("mover") for n in hits) >= 2
 
 
 def test_videos_show_the_movers(tmp_path) -> None:

@@ -87,12 +87,13 @@ from dronenav_mj.envs.vector_info import (
     restore,
     snapshot,
 )
-from dronenav_mj.maps import Cell, GridMap
+from dronenav_mj.maps import Cell, GridMap, mover_name
 from dronenav_mj.sim.airframe import DEFAULT_AIRFRAME, get_airframe
 from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.batch_scene import MAX_WORLDS, BatchScene, build_batch_scene
 from dronenav_mj.sim.control import ControlGains
 from dronenav_mj.sim.estimate import filter_gain
+from dronenav_mj.sim.movers import MOVER_TIME, smoothstep
 from dronenav_mj.sim.scene import cell_centre, flight_config
 
 DEFAULT_WORLDS_PER_MODEL = 8
@@ -122,10 +123,12 @@ STEP_KEYS: dict[str, Any] = {
 class _Slots:
     """One batch model and its data, with (worlds, ...) views of every world's drone state."""
 
-    def __init__(self, model: mujoco.MjModel, worlds: int) -> None:
+    def __init__(self, model: mujoco.MjModel, worlds: int, movers: int = 0) -> None:
         self.model = model
         self.data = d = mujoco.MjData(model)
         k = worlds
+        self.mocap = d.mocap_pos.reshape(k, movers, 3) if movers else None
+        """Each world's mover positions (world, mover, xyz)."""
         self.qpos = d.qpos.reshape(k, 7)
         self.qvel = d.qvel.reshape(k, 6)
         self.warm = d.qacc_warmstart.reshape(k, 6)
@@ -213,10 +216,6 @@ class QuadNavVectorEnv(VectorEnv):
             allow_wait,
         )
         self.grid = self.task.grid
-        if self.grid.movers:
-            raise ValueError(
-                "QuadNavVectorEnv does not fly mover maps yet; use QuadNavEnv (or --num-envs 1)"
-            )
         self.num_envs = b = int(num_envs)
         self.obs_mode = obs_mode
         self.max_episode_steps = self.task.max_episode_steps
@@ -248,7 +247,7 @@ class QuadNavVectorEnv(VectorEnv):
         model = self.scene.model
         model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         self._models = [self.scene.model] + [copy.deepcopy(model) for _ in range(n_models - 1)]
-        self._slots = [_Slots(m, k) for m in self._models]
+        self._slots = [_Slots(m, k, self.scene.movers) for m in self._models]
         self.control_dt = self.substeps * model.opt.timestep
         if self.max_action_time < self.control_dt:
             raise ValueError(
@@ -256,6 +255,17 @@ class QuadNavVectorEnv(VectorEnv):
                 f"got {max_action_time!r}"
             )
         self.max_ticks = max(1, round(self.max_action_time / self.control_dt))
+        self._min_ticks = 0
+        if self.grid.movers:
+            if self.max_action_time < MOVER_TIME:
+                raise ValueError(
+                    f"max_action_time must be at least the movers' {MOVER_TIME} s on a mover "
+                    f"map, got {max_action_time!r}"
+                )
+            self._min_ticks = math.ceil(MOVER_TIME / self.control_dt - 1e-9)
+        self._mover_geoms = frozenset(
+            self.scene.single.model.geom(mover_name(i)).id for i in range(len(self.grid.movers))
+        )
         self._filter_gain = filter_gain(self.sensor_noise, self.control_dt)
         self._half_dt = 0.5 * self.control_dt
         single = self.scene.single
@@ -485,6 +495,8 @@ class QuadNavVectorEnv(VectorEnv):
             slots.qpos[:m] = self._qpos[group]
             slots.qpos[m:] = self._park_qpos
             slots.qvel[:] = 0.0
+            if slots.mocap is not None:  # every copy starts at step 0
+                slots.mocap[:, :, :2] = self._mover_xy(0)
             mujoco.mj_forward(slots.model, slots.data)
             found = self._contacts(slots, m)
             for j, i in enumerate(group.tolist()):
@@ -553,6 +565,7 @@ class QuadNavVectorEnv(VectorEnv):
         target = np.empty((n, 3))
         hold = np.zeros(n, dtype=bool)
         befores: list[Cell] = []
+        targets: list[Cell] = []
         slips: list[bool] = []
         for j, (i, act) in enumerate(zip(fly.tolist(), actions.tolist(), strict=True)):
             before = self._cells[i]
@@ -562,7 +575,8 @@ class QuadNavVectorEnv(VectorEnv):
             dx, dy = mdp.MOVES[act] if act != mdp.HOVER else (0, 0)
             nxt = (before[0] + dx, before[1] + dy)
             hold[j] = not self.grid.in_bounds(nxt)
-            tx, ty = cell_centre(before if hold[j] else nxt, self.cell_size)
+            targets.append(before if hold[j] else nxt)
+            tx, ty = cell_centre(targets[-1], self.cell_size)
             target[j] = (tx, ty, self.altitude)
             befores.append(before)
         flight = self._fly(fly, target, hold)
@@ -582,6 +596,8 @@ class QuadNavVectorEnv(VectorEnv):
                 collision_with = self.scene.single.geom_name(other)
                 pillar = self.scene.single.pillar_cells.get(other)
                 outcome, after = mdp.COLLISION, pillar or self._nearest_cell(pos)
+                if other in self._mover_geoms:  # QuadNavEnv: a mover hit reports the target
+                    after = targets[j]
             elif off_grid:
                 outcome, after = mdp.OFF_GRID, before
             else:
@@ -595,7 +611,9 @@ class QuadNavVectorEnv(VectorEnv):
             self._steps[i] += 1
             timeout = not term and self._steps[i] >= self.max_episode_steps
             reward[i], terminated[i], truncated[i] = r, term, timeout or unstable
-            pillar_hit = outcome == mdp.COLLISION and after in self.grid.obstacles
+            pillar_hit = outcome == mdp.COLLISION and (
+                after in self.grid.obstacles or other in self._mover_geoms
+            )
             measured = None if unstable or pillar_hit else flight["measured"][j].tolist()
             obs[i] = self._observe(i, after, measured)
             tx, ty, tz = target[j].tolist()
@@ -655,6 +673,10 @@ class QuadNavVectorEnv(VectorEnv):
         if gusts is not None:
             work["gusts"] = gusts
         work["xy"] = np.zeros((n0, t_max + 1, 2))  # path of each slot's drone, for min_clearance
+        if self.grid.movers:  # each copy's movers go from their step-t to their step-t+1 cells
+            steps = self._steps[copies].tolist()
+            work["mover_from"] = np.array([self._mover_xy(t) for t in steps])
+            work["mover_to"] = np.array([self._mover_xy(t + 1) for t in steps])
         out = {
             "ticks": np.zeros(n0, dtype=np.int64),
             "settled": np.zeros(n0, dtype=bool),
@@ -675,6 +697,7 @@ class QuadNavVectorEnv(VectorEnv):
         tilt_limit = math.sin(math.radians(MAX_TILT_DEG) / 2.0) ** 2
         decay = 1.0 - self.control_dt / GUST_TIME
         controller = self.controller
+        min_ticks = self._min_ticks
         n = n0
         tick = 0
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
@@ -696,7 +719,7 @@ class QuadNavVectorEnv(VectorEnv):
                 v2 += v[:, 1] * v[:, 1]
                 v2 += v[:, 2] * v[:, 2]
                 settled = (e2 < settle_p2) & (v2 < settle_v2)
-                done = tilted | broken[:n] | (settled & ~work["hold"][:n])
+                done = tilted | broken[:n] | (settled & ~work["hold"][:n] & (tick >= min_ticks))
                 touched = np.zeros(n, dtype=bool)
                 if hits:  # a contact ends the action before the tilt test, as in QuadNavEnv
                     touched[list(hits)] = True
@@ -720,9 +743,15 @@ class QuadNavVectorEnv(VectorEnv):
                     g += work["gusts"][:n, tick]
                 force = self._external_force(q, v, forces, work, n, gusts is not None)
                 used = -(-n // k)
+                if "mover_from" in work:  # MoverTrack.move's positions, copy by copy
+                    s = smoothstep((tick + 1) * self.control_dt / MOVER_TIME)
+                    a, b = work["mover_from"][:n], work["mover_to"][:n]
+                    movers = a + s * (b - a)
                 for c, lo in enumerate(range(0, n, k)):
                     slots, hi = self._slots[c], min(n, lo + k)
                     slots.ctrl[: hi - lo] = forces[:, lo:hi].T
+                    if "mover_from" in work:
+                        slots.mocap[: hi - lo, :, :2] = movers[lo:hi]
                     if force is not None:
                         slots.xfrc[: hi - lo, : force.shape[1]] = force[lo:hi]
                 self._step_models(used)
@@ -946,9 +975,14 @@ class QuadNavVectorEnv(VectorEnv):
         y = min(max(round(pos[1] / self.cell_size - 0.5), 0), n1)
         return int(x), int(y)
 
+    def _mover_xy(self, t: int) -> np.ndarray:
+        """World (x, y) of every mover at step t, shape (movers, 2)."""
+        cells = np.array(self.grid.movers_at(t), dtype=np.float64).reshape(-1, 2)
+        return (cells + 0.5) * self.cell_size
+
     def _observe(self, i: int, cell: Cell, measured: list[float] | None) -> np.ndarray:
         """Copy i's observation of a cell, position terms from the measured position if given."""
-        obs = self.task.table(self._goals[i])[cell[1], cell[0]].copy()
+        obs = self.task.observe(cell, self._goals[i], int(self._steps[i]))
         if measured is not None:
             u = measured[0] / self.cell_size - 0.5
             w = measured[1] / self.cell_size - 0.5

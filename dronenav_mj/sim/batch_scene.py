@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from dronenav_mj.maps import GridMap
+from dronenav_mj.maps import GridMap, mover_name
 from dronenav_mj.sim.scene import (
     FLOOR,
     GOAL_BODY,
@@ -52,6 +52,8 @@ class BatchScene:
     """World index of every drone collision geom, -1 for every other geom, shape (ngeom,)."""
     single_geom: np.ndarray
     """The single scene's id of every geom (same name without the world prefix), shape (ngeom,)."""
+    movers: int = 0
+    """Movers per world: world w's mover i is mocap w·movers + i (bodies after every drone)."""
 
 
 def build_batch_scene(grid: GridMap, worlds: int, config: SceneConfig | None = None) -> BatchScene:
@@ -68,8 +70,26 @@ def build_batch_scene(grid: GridMap, worlds: int, config: SceneConfig | None = N
     for w in range(int(worlds)):
         child = _world_spec(grid, cfg, w, keep_floor=w == 0, all_bits=(1 << worlds) - 1)
         spec.attach(child, prefix=f"w{w}/", frame=spec.worldbody.add_frame())
+    _add_world_movers(spec, grid, cfg, int(worlds))
     model = spec.compile()
     return _index(model, int(worlds), single)
+
+
+def _add_world_movers(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig, worlds: int) -> None:
+    """Every world's mover pillars as mocap bodies after all the drones, world w's bit each."""
+    half = 0.5 * cfg.pillar_height  # type: ignore[operator]
+    for w in range(worlds):
+        for i, route in enumerate(grid.movers):
+            x, y = ((route[0][0] + 0.5) * cfg.cell_size, (route[0][1] + 0.5) * cfg.cell_size)
+            body = spec.worldbody.add_body(name=f"w{w}/{mover_name(i)}", mocap=True, pos=[x, y, 0])
+            body.add_geom(
+                name=f"w{w}/{mover_name(i)}",
+                type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+                size=[cfg.pillar_radius, half, 0.0],
+                pos=[0.0, 0.0, half],
+                contype=1 << w,
+                conaffinity=0,
+            )
 
 
 def _world_spec(
@@ -80,6 +100,8 @@ def _world_spec(
     for element in [*child.keys, *child.lights, *child.cameras]:
         child.delete(element)
     child.delete(child.body(GOAL_BODY))
+    for i in range(len(grid.movers)):  # added after every world's drone (_add_world_movers)
+        child.delete(child.body(mover_name(i)))
     bit = 1 << w
     drone_body = child.body(drone_body_name(cfg.airframe))
     for geom in list(child.geoms):
@@ -126,7 +148,15 @@ def _index(model: mujoco.MjModel, worlds: int, single: Scene) -> BatchScene:
         )
         if not same:
             raise RuntimeError(f"world {w}'s drone differs from the single scene's")
-    if model.nq != 7 * worlds or model.nu != 4 * worlds or model.nmocap:
+    movers = len(single.grid.movers)
+    mocaps = [
+        int(model.body_mocapid[model.body(f"w{w}/{mover_name(i)}").id])
+        for w in range(worlds)
+        for i in range(movers)
+    ]
+    if mocaps != list(range(worlds * movers)):
+        raise RuntimeError("unexpected mocap layout of the movers in the batch model")
+    if model.nq != 7 * worlds or model.nu != 4 * worlds or model.nmocap != worlds * movers:
         raise RuntimeError("the batch model has joints, actuators or bodies beyond the drones")
     for name in ("timestep", "gravity", "integrator", "cone", "solver", "iterations"):
         if not np.array_equal(getattr(model.opt, name), getattr(sm.opt, name)):
@@ -139,4 +169,4 @@ def _index(model: mujoco.MjModel, worlds: int, single: Scene) -> BatchScene:
         [sm.geom(_PREFIX.sub("", model.geom(g).name)).id for g in range(model.ngeom)],
         dtype=np.intp,
     )
-    return BatchScene(model, worlds, single, bodies, geom_world, single_geom)
+    return BatchScene(model, worlds, single, bodies, geom_world, single_geom, movers)
