@@ -53,7 +53,7 @@ from dronenav_mj.maps import Cell, GridMap, mover_name
 from dronenav_mj.sim.airframe import DEFAULT_AIRFRAME, get_airframe
 from dronenav_mj.sim.control import ControlGains, QuadController
 from dronenav_mj.sim.estimate import filter_gain
-from dronenav_mj.sim.movers import MOVER_TIME, MoverTrack
+from dronenav_mj.sim.movers import MoverTrack, min_ticks
 from dronenav_mj.sim.scene import build_scene, cell_centre, flight_config
 
 CONTROL_SUBSTEPS = 5
@@ -199,16 +199,10 @@ class QuadNavEnv(gym.Env):
                 f"max_action_time must be at least one controller tick ({self.control_dt} s), "
                 f"got {max_action_time!r}"
             )
+        self._min_ticks = min_ticks(self.grid, self.max_action_time, self.control_dt)
         self._movers: MoverTrack | None = None
-        self._min_ticks = 0
         if self.grid.movers:
-            if self.max_action_time < MOVER_TIME:
-                raise ValueError(
-                    f"max_action_time must be at least the movers' {MOVER_TIME} s on a mover "
-                    f"map, got {max_action_time!r}"
-                )
             self._movers = MoverTrack(self.grid, self.scene.mover_mocaps, self.cell_size)
-            self._min_ticks = math.ceil(MOVER_TIME / self.control_dt - 1e-9)
         self._mover_names = {mover_name(i) for i in range(len(self.grid.movers))}
         self._mover_geoms = frozenset(
             self.model.geom(mover_name(i)).id for i in range(len(self.grid.movers))

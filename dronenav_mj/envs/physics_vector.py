@@ -93,7 +93,7 @@ from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.batch_scene import MAX_WORLDS, BatchScene, build_batch_scene
 from dronenav_mj.sim.control import ControlGains
 from dronenav_mj.sim.estimate import filter_gain
-from dronenav_mj.sim.movers import MOVER_TIME, smoothstep
+from dronenav_mj.sim.movers import MOVER_TIME, min_ticks, smoothstep
 from dronenav_mj.sim.scene import cell_centre, flight_config
 
 DEFAULT_WORLDS_PER_MODEL = 8
@@ -255,14 +255,7 @@ class QuadNavVectorEnv(VectorEnv):
                 f"got {max_action_time!r}"
             )
         self.max_ticks = max(1, round(self.max_action_time / self.control_dt))
-        self._min_ticks = 0
-        if self.grid.movers:
-            if self.max_action_time < MOVER_TIME:
-                raise ValueError(
-                    f"max_action_time must be at least the movers' {MOVER_TIME} s on a mover "
-                    f"map, got {max_action_time!r}"
-                )
-            self._min_ticks = math.ceil(MOVER_TIME / self.control_dt - 1e-9)
+        self._min_ticks = min_ticks(self.grid, self.max_action_time, self.control_dt)
         self._mover_geoms = frozenset(
             self.scene.single.model.geom(mover_name(i)).id for i in range(len(self.grid.movers))
         )

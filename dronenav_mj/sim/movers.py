@@ -12,12 +12,26 @@ a mover's pillar within the drone's reach.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dronenav_mj.maps import GridMap
 
 MOVER_TIME = 0.9
 """Seconds of each grid action over which the movers move to their next cells."""
+
+
+def min_ticks(grid: GridMap, max_action_time: float, control_dt: float) -> int:
+    """Controller ticks an action lasts at least: MOVER_TIME's on a mover map, else 0."""
+    if not grid.movers:
+        return 0
+    if max_action_time < MOVER_TIME:
+        raise ValueError(
+            f"max_action_time must be at least the movers' {MOVER_TIME} s on a mover map, "
+            f"got {max_action_time!r}"
+        )
+    return math.ceil(MOVER_TIME / control_dt - 1e-9)
 
 
 def smoothstep(u: float) -> float:
