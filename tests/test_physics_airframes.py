@@ -138,6 +138,8 @@ def test_drag_is_the_body_frame_linear_law_and_off_by_default() -> None:
 def test_the_estimate_filters_sensor_noise_and_is_exact_without_it() -> None:
     assert filter_gain(0.0, 0.01) == 1.0
     assert 0.0 < filter_gain(0.1, 0.01) < filter_gain(0.01, 0.01) < 1.0
+    assert filter_gain(1e-200, 0.01) == 1.0 and 0.999 < filter_gain(1e-9, 0.01) <= 1.0
+    assert filter_gain(1e200, 0.01) == 0.0
     errors = {}
     for noise in (0.0, 0.1):
         env = QuadNavEnv("open10", sensor_noise=noise)

@@ -23,7 +23,12 @@ PROCESS_NOISE = 0.02
 
 def filter_gain(sensor_noise: float, dt: float, process_noise: float = PROCESS_NOISE) -> float:
     """Steady-state Kalman gain K in (0, 1] of the position filter; 1 without sensor noise."""
-    if sensor_noise <= 0.0:
+    var = sensor_noise * sensor_noise
+    if var <= 0.0:  # no noise, or so little that its square underflows
         return 1.0
-    lam = process_noise * process_noise * dt / (sensor_noise * sensor_noise)
+    lam = process_noise * process_noise * dt / var
+    if lam == 0.0:
+        return 0.0
+    if lam > 1e8:  # the same gain without the cancellation (and overflow) of the form below
+        return 2.0 / (1.0 + math.sqrt(1.0 + 4.0 / lam))
     return 0.5 * (-lam + math.sqrt(lam * lam + 4.0 * lam))
