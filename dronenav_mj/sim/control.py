@@ -58,15 +58,15 @@ RowLaw = Callable[
 class ControlGains:
     """Gains and limits of the cascade; acceleration gains per unit mass, torques per inertia."""
 
-    kp_xy: float = 36.0
+    kp_xy: float = 49.0
     """Horizontal position gain (1/s²)."""
-    kd_xy: float = 12.0
+    kd_xy: float = 14.0
     """Horizontal velocity gain (1/s)."""
     kp_z: float = 25.0
     """Altitude gain (1/s²)."""
     kd_z: float = 10.0
     """Vertical velocity gain (1/s)."""
-    ki_xy: float = 0.0
+    ki_xy: float = 60.0
     """Horizontal integral gain (1/s³): cancels a steady force such as wind; 0 = PD."""
     ki_z: float = 5.0
     """Altitude integral gain (1/s³): cancels an unknown mass."""
