@@ -128,9 +128,16 @@ def manhattan(a: Cell, b: Cell) -> int:
 
 
 def grid_transition(grid: GridMap, cell: Cell, action: int, goal: Cell) -> tuple[str, Cell]:
-    """The discrete world's outcome of an action at step 0 and the cell it leads to."""
-    outcome, nxt, _ = transition(grid, cell, action, goal, 0)
-    return outcome, nxt
+    """The outcome of a move (not hover) on a map without movers, and the cell it leads to."""
+    dx, dy = MOVES[action]
+    nxt = (cell[0] + dx, cell[1] + dy)
+    if not (0 <= nxt[0] < grid.size and 0 <= nxt[1] < grid.size):
+        return OFF_GRID, cell
+    if nxt in grid.obstacles:
+        return COLLISION, nxt
+    if nxt == goal:
+        return GOAL, nxt
+    return MOVE, nxt
 
 
 def transition(
@@ -142,6 +149,9 @@ def transition(
     drone's new cell is a mover's new cell or when they swap cells (`GridMap.mover_hit`),
     checked before the goal. An off-grid move, or hovering, keeps the cell.
     """
+    if not grid.movers and action != HOVER:
+        outcome, nxt = grid_transition(grid, cell, action, goal)
+        return outcome, nxt, pillar_name(nxt) if outcome == COLLISION else None
     if action == HOVER:
         nxt, off = cell, False
     else:
@@ -152,10 +162,9 @@ def transition(
             nxt = cell
         elif nxt in grid.obstacles:
             return COLLISION, nxt, pillar_name(nxt)
-    if grid.movers:
-        hit = grid.mover_hit(cell, nxt, t)
-        if hit is not None:
-            return COLLISION, nxt, mover_name(hit)
+    hit = grid.mover_hit(cell, nxt, t)
+    if hit is not None:
+        return COLLISION, nxt, mover_name(hit)
     if off:
         return OFF_GRID, cell, None
     if nxt == goal:

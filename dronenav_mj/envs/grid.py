@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 
 from dronenav_mj import mdp
-from dronenav_mj.maps import Cell, GridMap
+from dronenav_mj.maps import Cell, GridMap, pillar_name
 
 
 class GridNavEnv(gym.Env):
@@ -56,6 +56,12 @@ class GridNavEnv(gym.Env):
         self.render_mode = render_mode
         self.cell_pixels = cell_pixels
         self.action_space = self.task.action_space
+        self._static = not self.grid.movers and not self.task.allow_wait
+        self._n_actions, self._slip, self._movers = (
+            self.task.n_actions,
+            self.task.slip,
+            self.task.has_movers,
+        )
         self.observation_space = self.task.observation_space
         self._cell: Cell = self.grid.start
         self._goal: Cell = self.grid.goal
@@ -86,10 +92,16 @@ class GridNavEnv(gym.Env):
         return self.task.observe(self._cell, self._goal, 0), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = mdp.check_action(action, self.task.n_actions)
+        a = mdp.check_action(action, self._n_actions)
         before, t = self._cell, self._steps
-        executed, slipped = self.task.executed_action(a, self.np_random)
-        outcome, after, hit = mdp.transition(self.grid, before, executed, self._goal, t)
+        executed, slipped = a, False
+        if self._slip:
+            executed, slipped = self.task.executed_action(a, self.np_random)
+        if self._static:  # mdp.transition's own fast path, one call less
+            outcome, after = mdp.grid_transition(self.grid, before, executed, self._goal)
+            hit = pillar_name(after) if outcome == mdp.COLLISION else None
+        else:
+            outcome, after, hit = mdp.transition(self.grid, before, executed, self._goal, t)
         reward, terminated, info = mdp.step_reward_and_info(
             self.task.reward, outcome, before, after, self._goal, slipped
         )
@@ -102,13 +114,11 @@ class GridNavEnv(gym.Env):
         info["TimeLimit.truncated"] = truncated
         self._trail.append(after)
         self._last = {"action": a, "reward": reward, "outcome": outcome}
-        return (
-            self.task.observe(after, self._goal, self._steps),
-            reward,
-            terminated,
-            truncated,
-            info,
-        )
+        if self._movers:
+            obs = self.task.observe(after, self._goal, self._steps)
+        else:
+            obs = self._table[after[1], after[0]].copy()
+        return obs, reward, terminated, truncated, info
 
     @property
     def cell(self) -> Cell:
