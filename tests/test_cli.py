@@ -161,3 +161,20 @@ def test_existing_run_dir_is_not_overwritten(tmp_path: Path, tiny_map: Path):
     proc = run("train", "--map", str(tiny_map), "--episodes", "5", "--out", str(out))
     assert proc.returncode == 2 and "already exists" in proc.stderr
     assert [p.name for p in out.iterdir()] == ["keep.txt"]
+
+
+def test_airframe_and_rates_through_set_on_train_eval_and_video(tmp_path: Path, tiny_map: Path):
+    out = tmp_path / "cf2"
+    flags = ["--set", "airframe=cf2", "--set", "physics_hz=240", "--set", "control_hz=48"]
+    args = ["train", "--algo", "qlearning", "--world", "physics", "--map", str(tiny_map)]
+    assert main([*args, "--episodes", "2", "--out", str(out), "--no-progress", *flags]) == 0
+    env = json.loads((out / "config.json").read_text())["env"]
+    assert env["airframe"] == "cf2" and env["physics_hz"] == 240
+    assert main(["eval", str(out), "--episodes", "1", "--set", "airframe=quadrotor"]) == 0
+    gif = tmp_path / "cf2.gif"
+    video = ["video", "--policy", "astar", "--world", "physics", "--map", str(tiny_map)]
+    assert main([*video, "--out", str(gif), "--size", "64x48", "--no-progress", *flags]) == 0
+    assert gif.is_file()
+    bad = run(*video, "--out", str(tmp_path / "x.gif"), "--set", "airframe=x500")
+    assert bad.returncode == 2 and "unknown airframe 'x500'" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
