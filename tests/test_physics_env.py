@@ -142,21 +142,24 @@ def assert_same_mdp(quad: QuadNavEnv, grid: GridNavEnv, actions: list[int]) -> d
     assert q["cells"] == g["cells"]
     assert q["rewards"] == pytest.approx(g["rewards"])
     assert q["terms"] == g["terms"]
-    assert np.abs(np.array(q["obs"]) - np.array(g["obs"])).max() < 0.02
+    # to 0.02 at 1 m cells: the same distance in metres in a smaller airframe's world
+    assert np.abs(np.array(q["obs"]) - np.array(g["obs"])).max() < 0.02 / quad.cell_size
     return q
 
 
+@pytest.mark.parametrize("airframe", ["quadrotor", "cf2"])
 @pytest.mark.parametrize("spec", ["paper10", "random:8:0.2:3"])
-def test_mdp_is_unchanged_on_the_astar_path(spec: str) -> None:
-    quad, grid = QuadNavEnv(spec), GridNavEnv(spec)
+def test_mdp_is_unchanged_on_the_astar_path(spec: str, airframe: str) -> None:
+    quad, grid = QuadNavEnv(spec, airframe=airframe), GridNavEnv(spec)
     actions = path_actions(astar_path(quad.grid))
     run = assert_same_mdp(quad, grid, actions)
     assert run["outcomes"][-1] == mdp.GOAL and len(run["terms"]) == len(actions)
 
 
+@pytest.mark.parametrize("airframe", ["quadrotor", "cf2"])
 @pytest.mark.parametrize("spec", ["paper10", "random:8:0.2:3"])
-def test_mdp_is_unchanged_on_random_actions(spec: str) -> None:
-    quad, grid = QuadNavEnv(spec), GridNavEnv(spec)
+def test_mdp_is_unchanged_on_random_actions(spec: str, airframe: str) -> None:
+    quad, grid = QuadNavEnv(spec, airframe=airframe), GridNavEnv(spec)
     rng = np.random.default_rng(7)
     outcomes: list[str] = []
     for _ in range(4):
