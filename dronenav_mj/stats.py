@@ -8,6 +8,9 @@ import numpy as np
 
 Statistic = Callable[[np.ndarray], float]
 
+DEFAULT_REPS = 50_000
+"""Bootstrap resamples of reported intervals: stable third digits (scripts/bootstrap_reps.py)."""
+
 
 def _as_2d(scores: np.ndarray | list) -> np.ndarray:
     """Scores as [runs, tasks] (a 1-D array is one task)."""
@@ -41,17 +44,19 @@ def iqm(scores: np.ndarray | list) -> float:
 def bootstrap_ci(
     scores: np.ndarray | list,
     statistic: Statistic = iqm,
-    reps: int = 2000,
+    reps: int = DEFAULT_REPS,
     confidence: float = 0.95,
     seed: int = 0,
 ) -> tuple[float, float, float]:
     """Point estimate and percentile CI; runs are resampled within each task (stratified)."""
     arr = _as_2d(scores)
-    runs, tasks = arr.shape
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, runs, size=(reps, runs, tasks))
-    samples = np.take_along_axis(arr[None, :, :].repeat(reps, 0), idx, axis=1)
-    stats = np.array([statistic(s) for s in samples])
+    samples = _resample(arr, reps, np.random.default_rng(seed))
+    if statistic is iqm:
+        stats = iqm_batch(samples)
+    elif statistic is np.mean:
+        stats = samples.reshape(reps, -1).mean(axis=1)
+    else:
+        stats = np.array([statistic(s) for s in samples])
     lo, hi = np.quantile(stats, [(1 - confidence) / 2, 1 - (1 - confidence) / 2])
     return float(statistic(arr)), float(lo), float(hi)
 
@@ -71,7 +76,7 @@ def probability_of_improvement(x: np.ndarray | list, y: np.ndarray | list) -> fl
 def probability_of_improvement_ci(
     x: np.ndarray | list,
     y: np.ndarray | list,
-    reps: int = 2000,
+    reps: int = DEFAULT_REPS,
     confidence: float = 0.95,
     seed: int = 0,
 ) -> tuple[float, float, float]:
@@ -88,7 +93,9 @@ def probability_of_improvement_ci(
     return probability_of_improvement(xa, ya), float(lo), float(hi)
 
 
-def describe(scores: np.ndarray | list, seed: int = 0, reps: int = 2000) -> dict[str, float]:
+def describe(
+    scores: np.ndarray | list, seed: int = 0, reps: int = DEFAULT_REPS
+) -> dict[str, float]:
     """mean, std, iqm, iqm_lo, iqm_hi and n of a set of per-run scores."""
     mean, std = mean_std(scores)
     point, lo, hi = bootstrap_ci(scores, iqm, reps=reps, seed=seed)

@@ -63,7 +63,7 @@ def verdict(
     if xa.size == 0 or ya.size == 0:
         return {"verdict": INCONCLUSIVE, "reason": "no runs", "p_better": None}
     sign = 1.0 if higher_is_better else -1.0
-    p, lo, hi = probability_of_improvement_ci(sign * xa, sign * ya, reps=2000, seed=seed)
+    p, lo, hi = probability_of_improvement_ci(sign * xa, sign * ya, seed=seed)
     if lo > 0.5:
         v = HOLDS
     elif hi <= 0.5:
@@ -86,7 +86,7 @@ def verdict(
 def _iqm_ci(a: np.ndarray, seed: int) -> tuple[float, float, float]:
     if a.size == 1:
         return float(a[0]), float(a[0]), float(a[0])
-    return bootstrap_ci(a, iqm, reps=2000, seed=seed)
+    return bootstrap_ci(a, iqm, seed=seed)
 
 
 def claim_scores(result: dict[str, Any], budget: int) -> dict[str, float]:

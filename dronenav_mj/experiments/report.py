@@ -42,7 +42,7 @@ def _stat(values: list[float]) -> dict[str, float]:
             "iqm_lo": math.nan,
             "iqm_hi": math.nan,
         }
-    return describe(clean, reps=1000)
+    return describe(clean)
 
 
 def _row(runs: list[dict], budget: int) -> dict[str, Any]:

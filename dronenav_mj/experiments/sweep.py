@@ -148,14 +148,12 @@ def sweep_table(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         row = dict(zip(("algo", "world", "map", "obs", "variant"), key))
         row.update(
             runs=len(runs),
-            greedy_success=describe(succ, reps=1000),
-            path_ratio=describe(ratio, reps=1000),
-            train_return=describe([r["summary"]["mean_return"] for r in runs], reps=1000),
+            greedy_success=describe(succ),
+            path_ratio=describe(ratio),
+            train_return=describe([r["summary"]["mean_return"] for r in runs]),
         )
         if all("heldout" in r["evals"] for r in runs):
-            row["heldout_success"] = describe(
-                [r["evals"]["heldout"]["success_rate"] for r in runs], reps=1000
-            )
+            row["heldout_success"] = describe([r["evals"]["heldout"]["success_rate"] for r in runs])
         rows.append(row)
     return rows
 
