@@ -4,8 +4,8 @@ During the action taken at step t every mover glides from its cell at step t to 
 step t+1 (`GridMap.movers_at`) over the first MOVER_TIME seconds of the action, along the
 quintic smoothstep s(u) = 10u³ − 15u⁴ + 6u⁵ (u = elapsed / MOVER_TIME), and then stands
 still; an action on a mover map lasts at least MOVER_TIME. The profile is the drone's own:
-flying one cell from a hover, the controller covers 13% / 50% / 87% of the way after
-0.25 / 0.45 / 0.65 s, as s(u) does for MOVER_TIME = 0.9 s. So a mover that leads or follows the
+flying one cell from a hover, the controller covers about 14% / 53% / 86% of the way after
+0.25 / 0.45 / 0.65 s, s(u) 13% / 50% / 87% for MOVER_TIME = 0.9 s. So a mover that leads or follows the
 drone keeps a cell's distance, and only the grid's collisions (same new cell, or a swap) bring
 a mover's pillar within the drone's reach.
 """
