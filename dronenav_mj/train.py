@@ -576,10 +576,10 @@ def train_run(
         summary = training_summary(rows, wall)
         write_json(tmp / "summary.json", summary)
         log.close()
-        (tmp / CHECKPOINT).unlink(missing_ok=True)
         if out.is_dir():
             out.rmdir()
-        os.replace(tmp, out)
+        os.replace(tmp, out)  # then drop the checkpoint: an interruption in between loses nothing
+        (out / CHECKPOINT).unlink(missing_ok=True)
     except Exception:
         if not (tmp / CHECKPOINT).is_file():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -3,10 +3,10 @@
 import csv
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
+from pausing import start_paused, stop, wait_paused
 
 from dronenav_mj.agents.registry import load_agent
 from dronenav_mj.envs.grid import GridNavEnv
@@ -61,52 +61,18 @@ def greedy_actions(run: Path) -> list[int]:
     return actions
 
 
-PAUSING_TRAIN = """
-import sys, time
-from pathlib import Path
-import dronenav_mj.train as train
-from dronenav_mj.cli import main
-
-pause_at, when, marker = int(sys.argv[1]), sys.argv[2], Path(sys.argv[3])
-original, writes = train.save_checkpoint, 0
-
-def pause():
-    marker.write_text("paused")
-    while True:
-        time.sleep(3600)
-
-def save_checkpoint(path, payload):
-    global writes
-    if Path(path).name == train.CHECKPOINT:
-        writes += 1
-        if writes == pause_at and when == "before":
-            pause()
-    original(path, payload)
-    if writes == pause_at and when == "after":
-        pause()
-
-train.save_checkpoint = save_checkpoint
-sys.exit(main(sys.argv[4:]))
-"""
-
-
 def kill_at_checkpoint(cmd: list[str], out: Path, checkpoint: int, when: str) -> None:
     """Run `train` until it is about to write (`before`) or has written (`after`) its
     `checkpoint`-th resume checkpoint, hold it there, then SIGKILL it: a progress point, not a
     moment, so the kill lands at the same place on a fast or a loaded machine."""
-    marker = out.parent / f"{out.name}.paused"
-    argv = [sys.executable, "-c", PAUSING_TRAIN, str(checkpoint), when, str(marker), *cmd[3:]]
-    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    failsafe = time.monotonic() + 900  # only a hung child ever reaches it
+    where = out.parent / f"{out.name}.pause"
+    proc, markers = start_paused(
+        cmd, where, "dronenav_mj.train:save_checkpoint", CHECKPOINT, checkpoint, when
+    )
     try:
-        while not marker.exists():
-            assert proc.poll() is None, proc.stderr.read().decode()
-            assert time.monotonic() < failsafe, "train never reached the checkpoint"
-            time.sleep(0.05)
+        wait_paused(proc, markers)
     finally:
-        proc.kill()
-        proc.wait()
-        proc.stderr.close()
+        stop(proc)
 
 
 @pytest.mark.parametrize(

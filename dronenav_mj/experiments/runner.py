@@ -476,20 +476,25 @@ def _run_local(
     else:
         import multiprocessing as mp
 
-        with ProcessPoolExecutor(
+        pool = ProcessPoolExecutor(
             max_workers=workers,
             mp_context=mp.get_context("spawn"),
-            initializer=_exit_with_parent,
+            initializer=_worker_init,
             initargs=(os.getpid(),),
-        ) as pool:
+        )
+        try:
             pending = {
-                pool.submit(run_unit, [dicts[i] for i in unit], out_dir): unit
+                pool.submit(_unit_in_worker, [dicts[i] for i in unit], out_dir): unit
                 for unit in sorted(units, key=lambda u: -_cost(dicts, u))
             }
             while pending:
                 done, _ = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
                     record(pending.pop(fut), fut.result())
+        except BaseException:  # Ctrl-C, SIGTERM: stop the workers now, not after their trials
+            _stop_workers(pool)
+            raise
+        pool.shutdown()
     bar.close()
     return [r for r in results if r is not None]
 
@@ -506,6 +511,37 @@ def _cost(dicts: list[dict], unit: list[int]) -> float:
             * (20.0 if run.get("world") == "physics" else 1.0)
         )
     return total
+
+
+def _worker_init(parent: int) -> None:
+    """A worker leaves Ctrl-C to the process that started it, stops on SIGTERM (cleaning up
+    its temp files on the way), and exits when the process that started it is gone."""
+    import signal
+
+    def stop(signum: int, frame: Any) -> None:
+        raise SystemExit(143)
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, stop)
+    _exit_with_parent(parent)
+
+
+def _unit_in_worker(unit: list[dict[str, Any]], out_dir: str) -> list[dict[str, Any]]:
+    """run_unit in a pool worker; a SIGTERM ends the worker once its trials have unwound."""
+    try:
+        return run_unit(unit, out_dir)
+    except SystemExit:
+        os._exit(143)
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel what has not started and terminate the workers (their trials resume on rerun)."""
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in processes:
+        proc.terminate()
+    for proc in processes:
+        proc.join()
 
 
 def _exit_with_parent(parent: int, poll_s: float = 0.5) -> None:
