@@ -674,7 +674,7 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 def cmd_video(args: argparse.Namespace) -> int:
     """`video`: an MP4 or GIF of a trained run, the A* oracle or a random policy."""
-    from dronenav_mj.render import make_video
+    from dronenav_mj.video import make_video
 
     if (args.run_dir is None) == (args.policy is None):
         raise UserError("give either a RUN_DIR or --policy astar|random")

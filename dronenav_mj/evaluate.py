@@ -185,3 +185,22 @@ def heldout_pairs(
         if len(pairs) == count:
             break
     return pairs
+
+
+def learning_curve(evals: list[tuple[int, int, float, bool]]) -> dict[str, Any]:
+    """From periodic greedy evaluations (episode, env_steps, wall_s, success): when it was solved.
+
+    Solved = the first evaluation from which every later evaluation succeeds.
+    """
+    solved_at = None
+    for i in range(len(evals)):
+        if all(s for *_, s in evals[i:]):
+            solved_at = evals[i]
+            break
+    return {
+        "evaluations": [list(e) for e in evals],
+        "solved": solved_at is not None,
+        "episodes_to_solve": solved_at[0] if solved_at else None,
+        "steps_to_solve": solved_at[1] if solved_at else None,
+        "wall_to_solve": solved_at[2] if solved_at else None,
+    }

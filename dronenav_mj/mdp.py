@@ -73,7 +73,7 @@ def slip_action(action: int, u: float, slip: float) -> tuple[int, bool]:
 
 @dataclass(frozen=True)
 class RewardConfig:
-    """Every number of the reward table (DESIGN.md §2); shaping adds k·(d_before − d_after)."""
+    """Every number of the reward table (docs/design.md §2); shaping adds k·(d_before − d_after)."""
 
     goal: float = 10.0
     """Reward for reaching the goal (terminates)."""

@@ -6,7 +6,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from dronenav_mj.render import MujocoFrames, TickSampler, VideoWriter, check_video_args
+from dronenav_mj.render import MujocoFrames
+from dronenav_mj.video import TickSampler, VideoWriter, check_video_args
 
 
 def record_flight(

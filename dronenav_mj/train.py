@@ -16,7 +16,8 @@ import gymnasium as gym
 import numpy as np
 
 from dronenav_mj import mdp
-from dronenav_mj.agents.base import Agent, EnvSpec, atomic_write_bytes, coerce, save_checkpoint
+from dronenav_mj.agents.base import Agent, EnvSpec, coerce
+from dronenav_mj.io import atomic_write_bytes, save_checkpoint, write_json
 from dronenav_mj.maps import Cell, load_map
 from dronenav_mj.runlog import METRIC_COLUMNS, RunLog, metrics_csv
 
@@ -414,23 +415,6 @@ def _plain(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
 
-def write_json(path: str | Path, obj: Any) -> None:
-    """Atomic JSON write (NaN becomes null)."""
-    atomic_write_bytes(path, (json.dumps(_jsonable(obj), indent=2) + "\n").encode())
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, float):
-        return None if not math.isfinite(obj) else obj
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    return obj
-
-
 CHECKPOINT = "checkpoint.pt"
 DEFAULT_CHECKPOINT_EVERY = 100
 """Episodes between resume checkpoints (agent, optimizer, replay, RNGs, metrics so far)."""
@@ -489,8 +473,8 @@ def train_run(
     saved config wins) and ends with the same metrics and policy as an uninterrupted run.
     """
     from dronenav_mj import __version__
-    from dronenav_mj.agents.base import CheckpointError, load_checkpoint
     from dronenav_mj.agents.registry import make_agent
+    from dronenav_mj.io import CheckpointError, load_checkpoint
 
     out = Path(out)
     tmp = partial_dir(out)

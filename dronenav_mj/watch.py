@@ -125,7 +125,7 @@ def watch(
 ) -> dict[str, Any]:
     """Fly `episodes` greedy episodes live in the browser, then replay them `replays` times
     (None: until Ctrl-C or the viewer closes); returns the outcomes."""
-    from dronenav_mj.render import _resolve, episode_outcome
+    from dronenav_mj.video import _resolve, episode_outcome
 
     if world not in (None, "physics"):
         raise ValueError("watch shows the physics world: use --world physics (or leave it out)")

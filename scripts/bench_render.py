@@ -26,7 +26,8 @@ from typing import Any
 import dronenav_mj  # noqa: F401  (sets MUJOCO_GL=egl before mujoco is imported)
 from dronenav_mj.envs.physics import QuadNavEnv
 from dronenav_mj.evaluate import astar_policy, rollout
-from dronenav_mj.render import MujocoFrames, make_video
+from dronenav_mj.render import MujocoFrames
+from dronenav_mj.video import make_video
 
 ROOT = Path(__file__).resolve().parents[1]
 WIDTH, HEIGHT = 640, 480

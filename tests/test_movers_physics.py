@@ -136,7 +136,8 @@ def test_vector_physics_flies_movers_like_single_envs(mode) -> None:
 def test_videos_show_the_movers(tmp_path) -> None:
     import imageio.v2 as iio
 
-    from dronenav_mj.render import MOVER_RGB, make_video
+    from dronenav_mj.render import MOVER_RGB
+    from dronenav_mj.video import make_video
 
     path = tmp_path / "hold.txt"
     path.write_text(HOLD.to_text())

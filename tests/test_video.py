@@ -10,7 +10,7 @@ from PIL import Image
 
 import dronenav_mj  # noqa: F401
 from dronenav_mj.cli import main
-from dronenav_mj.render import GRID_ACTION_SECONDS, HOLD_SECONDS, make_video
+from dronenav_mj.video import GRID_ACTION_SECONDS, HOLD_SECONDS, make_video
 
 TINY_TEXT = "..G\n.#.\nS..\n"  # A*: 4 moves from (0, 0) to (2, 2) around the pillar at (1, 1)
 

@@ -21,7 +21,7 @@ from torch.nn import functional as F
 from dronenav_mj.agents.base import CheckpointError, EnvSpec, check_spec, config_to_dict
 
 
-@dataclass
+@dataclass(frozen=True)
 class ANIDVNConfig:
     """Hyperparameters of the ANI+DVN actor-critic (defaults tuned on the small grid maps)."""
 
@@ -84,6 +84,9 @@ class ANIDVNConfig:
     """EMA rate of the slow episode-return average."""
     trend_scale: float = 10.0
     """Reward trend fed to the gate is tanh((fast − slow) / trend_scale)."""
+
+    def __post_init__(self) -> None:
+        self.validate()
 
     def validate(self) -> None:
         """Raise ValueError naming the first out-of-range field."""

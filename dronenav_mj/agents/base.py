@@ -1,15 +1,19 @@
-"""The one small interface every agent implements, and safe checkpoint files."""
+"""The one small interface every agent implements, and the helpers the agents share."""
 
 from __future__ import annotations
 
-import os
-import tempfile
 from dataclasses import dataclass, fields
-from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
-import torch
+
+# checkpoint files are io's; agents and their callers import them from here too
+from dronenav_mj.io import (  # noqa: F401
+    CheckpointError,
+    atomic_write_bytes,
+    load_checkpoint,
+    save_checkpoint,
+)
 
 
 @dataclass(frozen=True)
@@ -96,63 +100,6 @@ class Agent(Protocol):
     def load_state_dict(self, state: dict[str, Any]) -> None:
         """Restore from state_dict()."""
         ...
-
-
-class CheckpointError(ValueError):
-    """A checkpoint file that cannot be used (missing, corrupt, incompatible)."""
-
-
-def _umask_mode() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Write a file via a temp file in the same folder and a rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.chmod(tmp, _umask_mode())
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
-    """torch.save a dict of tensors and plain values atomically."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, _umask_mode())
-    try:
-        torch.save(payload, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    """torch.load with weights_only=True; a missing or corrupt file is a CheckpointError."""
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: checkpoint not found")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for a damaged file
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise CheckpointError(f"{path}: corrupt or unreadable checkpoint ({first[:120]})") from None
-    if not isinstance(payload, dict) or "algo" not in payload:
-        raise CheckpointError(f"{path}: not a dronenav-mj checkpoint")
-    return payload
 
 
 def config_from_dict(cls: type, values: dict[str, Any], where: str = "config") -> Any:

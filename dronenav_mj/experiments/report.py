@@ -375,7 +375,7 @@ def _figures_and_video(out: Path, payload: dict[str, Any], video: bool) -> list[
         best = _best_dqn(payload)
         if best is not None:
             try:
-                from dronenav_mj.render import make_video
+                from dronenav_mj.video import make_video
 
                 target = out / "dqn_paper10_physics.mp4"
                 if not target.exists():

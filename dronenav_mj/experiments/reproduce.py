@@ -20,24 +20,38 @@ PHYSICS_MAP = "physics5"
 """Small map for training in the physics world (flying costs ~1 s of simulated time a move)."""
 
 
-@dataclass
+@dataclass(frozen=True, kw_only=True)
 class Profile:
-    """Budgets and seeds of one reproduction."""
+    """Budgets and seeds of one reproduction (frozen; PROFILES name every field)."""
 
     name: str
+    """The profile's name (`--profile`)."""
     seeds: int
+    """Seeds of every head-to-head trial."""
     episodes: int
+    """Training episodes in the grid world."""
     eval_every: int
+    """Episodes between the greedy evaluations of the learning curve."""
     heldout: int
+    """Held-out start/goal pairs of the generalization evaluation."""
     other_maps: tuple[str, ...]
+    """Further maps the main trials run on."""
     random_maps: int
+    """Random maps of the random-map runs (0: none)."""
     physics_episodes: int
+    """Training episodes in the physics world."""
     wind: float
+    """Steady wind (N) of the disturbance ablation."""
     gust: float
+    """Gust std (N) of the disturbance ablation."""
     family: bool = True
+    """Whether the DQN/actor-critic family runs too."""
     family_seeds: int | None = None
+    """Seeds of the family trials (None: `seeds`)."""
     sb3: bool = True
+    """Whether the Stable-Baselines3 DQN reference row runs."""
     map: str = "paper10"
+    """The headline map."""
     physics_eval_steps: int = 0
     """Time limit of physics evaluations (0: the env's 4·N² default)."""
     fair_obs: tuple[str, ...] = ("paper", "relative")
@@ -48,50 +62,50 @@ class Profile:
 
 PROFILES = {
     "tiny": Profile(
-        "tiny",
-        2,
-        40,
-        20,
-        3,
-        ("random:5:0.2:101",),
-        1,
-        5,
-        0.5,
-        0.2,
-        False,
-        None,
-        False,
-        "physics5",
-        12,
+        name="tiny",
+        seeds=2,
+        episodes=40,
+        eval_every=20,
+        heldout=3,
+        other_maps=("random:5:0.2:101",),
+        random_maps=1,
+        physics_episodes=5,
+        wind=0.5,
+        gust=0.2,
+        family=False,
+        family_seeds=None,
+        sb3=False,
+        map="physics5",
+        physics_eval_steps=12,
     ),
     "quick": Profile(
-        "quick",
-        3,
-        500,
-        25,
-        20,
-        ("random:10:0.2:101",),
-        0,
-        150,
-        0.5,
-        0.3,
-        False,
+        name="quick",
+        seeds=3,
+        episodes=500,
+        eval_every=25,
+        heldout=20,
+        other_maps=("random:10:0.2:101",),
+        random_maps=0,
+        physics_episodes=150,
+        wind=0.5,
+        gust=0.3,
+        family=False,
         fair_obs=("relative",),
         random_obs=("relative",),
     ),
     "full": Profile(
-        "full",
-        10,
-        2000,
-        50,
-        40,
-        ("random:10:0.2:101", "random:10:0.2:102", "random:10:0.2:103"),
-        10,
-        600,
-        0.5,
-        0.3,
-        True,
-        3,
+        name="full",
+        seeds=10,
+        episodes=2000,
+        eval_every=50,
+        heldout=40,
+        other_maps=("random:10:0.2:101", "random:10:0.2:102", "random:10:0.2:103"),
+        random_maps=10,
+        physics_episodes=600,
+        wind=0.5,
+        gust=0.3,
+        family=True,
+        family_seeds=3,
     ),
 }
 

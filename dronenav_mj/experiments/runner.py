@@ -15,6 +15,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
+from dronenav_mj.evaluate import learning_curve
+
 BACKENDS = ("local", "ray")
 
 
@@ -61,25 +63,6 @@ def _strip(result: dict[str, Any]) -> dict[str, Any]:
     if rollouts:
         out["first_path"] = rollouts[0]["cells"]
     return out
-
-
-def learning_curve(evals: list[tuple[int, int, float, bool]]) -> dict[str, Any]:
-    """From periodic greedy evaluations (episode, env_steps, wall_s, success): when it was solved.
-
-    Solved = the first evaluation from which every later evaluation succeeds.
-    """
-    solved_at = None
-    for i in range(len(evals)):
-        if all(s for *_, s in evals[i:]):
-            solved_at = evals[i]
-            break
-    return {
-        "evaluations": [list(e) for e in evals],
-        "solved": solved_at is not None,
-        "episodes_to_solve": solved_at[0] if solved_at else None,
-        "steps_to_solve": solved_at[1] if solved_at else None,
-        "wall_to_solve": solved_at[2] if solved_at else None,
-    }
 
 
 def run_trial(trial_dict: dict[str, Any], out_dir: str) -> dict[str, Any]:

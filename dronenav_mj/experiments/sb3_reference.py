@@ -82,8 +82,7 @@ def train_sb3(
     from stable_baselines3.common.callbacks import BaseCallback
 
     from dronenav_mj.agents.registry import agent_config
-    from dronenav_mj.evaluate import evaluate
-    from dronenav_mj.experiments.runner import learning_curve
+    from dronenav_mj.evaluate import evaluate, learning_curve
     from dronenav_mj.runlog import RunLog
     from dronenav_mj.train import (
         env_from_config,

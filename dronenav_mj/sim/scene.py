@@ -1,5 +1,8 @@
 """The MuJoCo scene of a GridMap, built with MjSpec: floor, pillars, goal marker, cameras, drone.
 
+A scene starts from models/world.xml (its look: headlight, free camera, sky, materials) and adds
+what the map decides; docs/design.md §3.
+
 World convention: the map's south-west corner is the world origin, x points east, y north, and
 cell (x, y) is the square [x·c, (x+1)·c] × [y·c, (y+1)·c] with its centre at
 ((x + 0.5)·c, (y + 0.5)·c) for cell size c. A world position p is (p / c − 0.5) in *cell units*,
@@ -28,6 +31,8 @@ def _models_dir() -> Path:
 
 MODELS_DIR = _models_dir()
 QUADROTOR_XML = MODELS_DIR / "quadrotor.xml"
+WORLD_XML = MODELS_DIR / "world.xml"
+"""The look of every scene (headlight, free camera, sky, floor, pillar, mover and goal materials)."""
 DRONE_PREFIX = "drone/"
 DRONE_BODY = DRONE_PREFIX + "quadrotor"
 GOAL_BODY = "goal"
@@ -112,11 +117,11 @@ class Scene:
 def build_spec(grid: GridMap, config: SceneConfig | None = None) -> mujoco.MjSpec:
     """The MjSpec of the whole scene for a map (drone at the start cell, hovering)."""
     cfg = config or SceneConfig()
-    spec = mujoco.MjSpec()
+    spec = mujoco.MjSpec.from_file(str(WORLD_XML))
     spec.modelname = f"dronenav {grid.name or f'{grid.size}x{grid.size}'}"
     spec.option.timestep = cfg.timestep
-    _add_visual(spec)
-    _add_assets(spec, cfg)
+    # one checker square per cell
+    spec.material("floor").texrepeat = [1.0 / cfg.cell_size, 1.0 / cfg.cell_size]
     world = spec.worldbody
     span = grid.size * cfg.cell_size
     cx = cy = 0.5 * span
@@ -188,46 +193,6 @@ def _hover_key(airframe: str) -> tuple[np.ndarray, np.ndarray]:
     child = mujoco.MjSpec.from_file(str(MODELS_DIR / get_airframe(airframe).model_file))
     key = next(k for k in child.keys if k.name == "hover")
     return np.array(key.qpos, dtype=np.float64), np.array(key.ctrl, dtype=np.float64)
-
-
-def _add_visual(spec: mujoco.MjSpec) -> None:
-    vis = spec.visual
-    vis.headlight.diffuse = [0.5, 0.5, 0.5]
-    vis.headlight.ambient = [0.3, 0.3, 0.3]
-    vis.headlight.specular = [0.0, 0.0, 0.0]
-    vis.global_.offwidth = 1280
-    vis.global_.offheight = 720
-    vis.global_.azimuth = -120.0
-    vis.global_.elevation = -35.0
-
-
-def _add_assets(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
-    spec.add_texture(
-        name="skybox",
-        type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-        builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-        rgb1=[0.3, 0.5, 0.7],
-        rgb2=[0.0, 0.0, 0.0],
-        width=512,
-        height=3072,
-    )
-    spec.add_texture(
-        name="floor",
-        type=mujoco.mjtTexture.mjTEXTURE_2D,
-        builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
-        mark=mujoco.mjtMark.mjMARK_EDGE,
-        rgb1=[0.2, 0.3, 0.4],
-        rgb2=[0.1, 0.2, 0.3],
-        markrgb=[0.8, 0.8, 0.8],
-        width=300,
-        height=300,
-    )
-    floor = spec.add_material(name="floor", texuniform=True, reflectance=0.2)
-    floor.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor"
-    floor.texrepeat = [1.0 / cfg.cell_size, 1.0 / cfg.cell_size]  # one checker square per cell
-    spec.add_material(name="pillar", rgba=[0.55, 0.5, 0.45, 1.0])
-    spec.add_material(name="mover", rgba=[0.9, 0.55, 0.12, 1.0])
-    spec.add_material(name="goal", rgba=[0.2, 0.8, 0.3, 0.5])
 
 
 def _add_pillars(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
