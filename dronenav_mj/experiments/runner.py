@@ -453,6 +453,17 @@ def _run_local(
             if on_result is not None:
                 on_result(result)
 
+    try:
+        _run_units(dicts, units, out_dir, workers, record)
+    finally:  # an interrupted run stops polling the trials' metrics too
+        bar.close()
+    return [r for r in results if r is not None]
+
+
+def _run_units(
+    dicts: list[dict], units: list[list[int]], out_dir: str, workers: int, record: Callable
+) -> None:
+    """Run the units in this process or a worker pool, handing each one's results to `record`."""
     if workers == 1:
         for unit in units:
             record(unit, run_unit([dicts[i] for i in unit], out_dir))
@@ -478,8 +489,6 @@ def _run_local(
             _stop_workers(pool)
             raise
         pool.shutdown()
-    bar.close()
-    return [r for r in results if r is not None]
 
 
 def _cost(dicts: list[dict], unit: list[int]) -> float:
