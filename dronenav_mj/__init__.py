@@ -3,6 +3,10 @@
 import os as _os
 import sys as _sys
 
+from dronenav_mj.numerics import pin as _pin
+
+_pin()  # before torch computes anything: the same kernels, so the same numbers, on any machine
+
 if (
     "MUJOCO_GL" not in _os.environ
     and _sys.platform.startswith("linux")

@@ -4,8 +4,8 @@ Torch's matrix products run in MKL, which picks its kernels by CPU at the first 
 on a machine that has it, AVX2 or a vendor path elsewhere), and ATen's vectorized kernels pick
 by CPU too. Different kernels round differently, and a DQN turns one flipped argmax into a
 different run. `pin()` fixes both before the first kernel runs: MKL's conditional numerical
-reproducibility branch AVX2 (`mkl_cbwr_set`) and ATen's AVX2 kernels, which every x86-64 CPU
-with AVX2 can run. `environment()` is what a result records of the machine and the kernels
+reproducibility branch COMPATIBLE (the one MKL documents as giving the same results on Intel
+and non-Intel x86-64 CPUs) and ATen's AVX2 kernels, the same code on every CPU with AVX2. `environment()` is what a result records of the machine and the kernels
 (the `cpu` key of summary.json and results.json).
 """
 
@@ -21,7 +21,7 @@ from typing import Any
 
 ATEN_CAPABILITY = "avx2"
 """ATen's vectorized kernels (ATEN_CPU_CAPABILITY); read by torch at its first dispatch."""
-MKL_BRANCH = "AVX2"
+MKL_BRANCH = "COMPATIBLE"
 """MKL's conditional numerical reproducibility branch (as MKL_CBWR would set it)."""
 OPT_OUT = "DRONENAV_MJ_NATIVE_KERNELS"
 """Set to 1 to let torch and MKL pick their own kernels (recorded as pinned: false)."""
@@ -66,7 +66,8 @@ def pin() -> None:
     """
     if os.environ.get(OPT_OUT, "") not in ("", "0"):
         return
-    os.environ["ATEN_CPU_CAPABILITY"] = ATEN_CAPABILITY
+    if "avx2" in _cpu_info()["flags"]:  # torch would not refuse kernels the CPU cannot run
+        os.environ["ATEN_CPU_CAPABILITY"] = ATEN_CAPABILITY
     os.environ["MKL_CBWR"] = MKL_BRANCH
 
 

@@ -25,7 +25,7 @@ from dronenav_mj.maps import optimal_length
 SMALL_EPISODES = 200
 """Every variant solves SMALL_MAP greedily by 150 episodes with seed 0 (optimally by 200)."""
 
-PAPER10_EPISODES, PAPER10_SEED = 500, 1
+PAPER10_EPISODES, PAPER10_SEED = 500, 0
 """paper10, relative obs: seeds 0-2 first reach the goal at episodes 450-500 / 350-400 /
 150-200 and are greedy-optimal at 600 / 450 / 250; seed 1 stays optimal from 450 to 600."""
 

@@ -202,3 +202,23 @@ def test_open_windows_flush_as_a_truncation_and_round_trip() -> None:
 def test_n_step_must_be_positive() -> None:
     with pytest.raises(ValueError, match="n_step"):
         NStepAccumulator(0, 0.9)
+
+
+def test_an_exploratory_action_ends_the_open_windows_before_it() -> None:
+    g = 0.9
+    acc = NStepAccumulator(3, g)
+    out = []
+    for i in range(5):  # obs 0..4, rewards 1..5, step 2's action was random, terminal at 4
+        explored = i in (0, 2)  # a random first action ends nothing: no window is open yet
+        out += _plain(acc.push(_obs(i), i, float(i + 1), _obs(i + 1), i == 4, False, explored))
+    expected = [
+        (0.0, 0, 1 + g * 2, 2.0, False, g**2),  # bootstraps from obs 2, where it explored
+        (1.0, 1, 2.0, 2.0, False, g),
+        (2.0, 2, 3 + g * 4 + g**2 * 5, 5.0, True, g**3),
+        (3.0, 3, 4 + g * 5, 5.0, True, g**2),
+        (4.0, 4, 5.0, 5.0, True, g),
+    ]
+    assert len(out) == len(expected) and len(acc) == 0
+    for got, want in zip(out, expected):
+        assert got[:2] == want[:2] and got[3:5] == want[3:5]
+        assert got[2] == pytest.approx(want[2]) and got[5] == pytest.approx(want[5])

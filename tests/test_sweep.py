@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+from pausing import live_members
 
 from dronenav_mj.experiments.sweep import load_sweep, run_sweep
 
@@ -76,19 +77,6 @@ def test_sweep_file_errors(tmp_path: Path):
     assert load_sweep(path)["episodes"] == 60
 
 
-def _live_members(pgid: int) -> list[int]:
-    """Processes of a process group that have not exited (zombies count as gone)."""
-    live = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] != "Z":
-            live.append(int(stat.parent.name))
-    return live
-
-
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs Linux /proc")
 def test_workers_exit_when_the_sweep_is_killed(tmp_path: Path):
     import os
@@ -112,12 +100,12 @@ def test_workers_exit_when_the_sweep_is_killed(tmp_path: Path):
         while len(list((out / "trials").glob(".*.partial"))) < 2:
             assert proc.poll() is None and time.monotonic() < failsafe
             time.sleep(0.2)
-        assert len(_live_members(proc.pid)) >= 3  # the sweep and its two workers
+        assert len(live_members(proc.pid)) >= 3  # the sweep and its two workers
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait()
-        while _live_members(proc.pid) and time.monotonic() < failsafe:
+        while live_members(proc.pid) and time.monotonic() < failsafe:
             time.sleep(0.2)
-        assert _live_members(proc.pid) == []
+        assert live_members(proc.pid) == []
     finally:
-        for pid in _live_members(proc.pid):
+        for pid in live_members(proc.pid):
             os.kill(pid, signal.SIGKILL)

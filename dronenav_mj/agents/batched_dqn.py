@@ -175,6 +175,9 @@ class BatchedDQN:
             for buf in self.buffers:
                 buf.pos, buf.size = nxt, size
             return
+        explored = getattr(self, "_explored", None)
+        cut = explored is not None and cfg.n_step_cut
+        self._explored = None
         for j, (buf, acc) in enumerate(zip(self.buffers, self.nsteps)):
             for tr in acc.push(
                 obs[j],
@@ -183,6 +186,7 @@ class BatchedDQN:
                 next_obs[j],
                 bool(terminated[j]),
                 bool(truncated[j]),
+                bool(cut and explored[j]),
             ):
                 buf.add(*tr)
 
@@ -216,20 +220,20 @@ class BatchedDQN:
         layers = self._np
         n = self._n_hidden
         for i in range(n):
-            h = np.maximum(
-                np.matmul(layers[2 * i], h[:, :, None])[:, :, 0] + layers[2 * i + 1], 0.0
-            )
+            h = np.maximum((layers[2 * i] * h[:, None, :]).sum(axis=2) + layers[2 * i + 1], 0.0)
         w, b = (layers[-2], layers[-1])  # head, or the advantages of a dueling net
-        return np.argmax(np.matmul(w, h[:, :, None])[:, :, 0] + b, axis=1)
+        return np.argmax((w * h[:, None, :]).sum(axis=2) + b, axis=1)
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
         """ε-greedy actions of all lanes, each drawn from its own run's RNG."""
         actions = self.greedy(obs)
+        self._explored = np.zeros(len(actions), dtype=bool)
         if explore:
             eps, n = self.epsilon, self.spec.n_actions
             for j, rng in enumerate(self.rngs):
                 if rng.random() < eps:
                     actions[j] = rng.integers(n)
+                    self._explored[j] = True
         return actions
 
     # ------------------------------------------------------------ learning

@@ -47,7 +47,9 @@ class DQNConfig:
     `dueling` (value and mean-subtracted advantage streams), `per` (proportional prioritized
     replay with exponent `per_alpha`; β anneals linearly from `per_beta_start` to
     `per_beta_end` over `per_beta_steps` steps; priorities are |δ| + `per_eps`), and
-    `n_step` returns (cut at episode ends: terminations do not bootstrap, truncations do).
+    `n_step` returns (cut at episode ends: terminations do not bootstrap, truncations do;
+    with `n_step_cut` also before each exploratory action, Watkins's cut, so that a stored
+    return never holds the rewards of a random move the greedy policy would not make).
 
     Defaults give DQN its best honest chance on 10×10 maps with 400-step episodes, chosen on
     3 seeds of paper10 (relative obs) without tuning to one. A fixed-goal map is an
@@ -58,8 +60,9 @@ class DQNConfig:
     100 steps, with one update per step on batches of 64. γ = 0.95 because with γ = 0.99
     wandering forever is worth −0.1/(1 − γ) ≈ −10, the same as a collision, and nets
     (n-step ones especially) learn to crash; at 0.95 wandering is worth −2 while a goal 22
-    moves away is still worth ≈ +1.9. n-step returns are off: they flatten the loop values
-    at once and the agent wanders without finding the goal. With the `paper` observation
+    moves away is still worth ≈ +1.9. n-step returns are off by default; uncut ones
+    (`n_step_cut=False`) carry the collisions of random moves back into the states before
+    them, and on paper10 an n = 3 agent then loops and never finds the goal. With the `paper` observation
     on a map whose optimum detours from the Manhattan line, the net cannot tell blocked
     neighbours apart and exploration rarely reaches the goal at all.
     """
@@ -112,6 +115,8 @@ class DQNConfig:
     """Added to |δ| so that every priority is positive."""
     n_step: int = 1
     """n of n-step returns (cut at episode ends; terminations do not bootstrap)."""
+    n_step_cut: bool = True
+    """End open n-step windows before an exploratory action (Watkins's cut)."""
 
     def __post_init__(self) -> None:
         if not self.hidden or any(h < 1 for h in self.hidden):
@@ -185,9 +190,14 @@ class NumpyGreedy:
     def __call__(self, obs: np.ndarray) -> int:
         h = np.asarray(obs, dtype=np.float32)
         for w, b in self.layers[:-1]:
-            h = np.maximum(w @ h + b, 0.0)
+            h = np.maximum(_matvec(w, h) + b, 0.0)
         w, b = self.layers[-1]
-        return int(np.argmax(w @ h + b))
+        return int(np.argmax(_matvec(w, h) + b))
+
+
+def _matvec(w: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """w @ h in a fixed order (numpy's pairwise row sums), not by the CPU's BLAS kernel."""
+    return (w * h).sum(axis=1)
 
 
 def td_target(
@@ -244,6 +254,7 @@ class DQNAgent:
         else:
             self.buffer = ReplayBuffer(cfg.buffer_size, spec.obs_dim, self.rng)
         self.nstep = NStepAccumulator(cfg.n_step, cfg.gamma)
+        self._explored = False  # whether the last act() explored (ends open n-step windows)
         self.steps = 0
         self.updates = 0
         self.episodes = 0
@@ -271,7 +282,8 @@ class DQNAgent:
 
     def act(self, obs: np.ndarray, explore: bool = True) -> int:
         """ε-greedy action (greedy when explore=False)."""
-        if explore and self.rng.random() < self.epsilon:
+        self._explored = explore and self.rng.random() < self.epsilon
+        if self._explored:
             return int(self.rng.integers(self.spec.n_actions))
         return self._greedy(obs)
 
@@ -297,7 +309,11 @@ class DQNAgent:
         truncated: bool,
     ) -> None:
         """Store the step (as n-step windows complete), then learn and sync on schedule."""
-        for transition in self.nstep.push(obs, action, reward, next_obs, terminated, truncated):
+        explored = self._explored and self.config.n_step_cut
+        self._explored = False
+        for transition in self.nstep.push(
+            obs, action, reward, next_obs, terminated, truncated, explored
+        ):
             self.buffer.add(*transition)
         self.steps += 1
         cfg = self.config

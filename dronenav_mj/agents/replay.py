@@ -57,22 +57,29 @@ class NStepAccumulator:
         next_obs: np.ndarray,
         terminated: bool,
         truncated: bool,
+        explored: bool = False,
     ) -> list[Transition]:
-        """Add a step; return the transitions it completes (all pending ones at an episode end)."""
+        """Add a step; return the transitions it completes (all pending ones at an episode end).
+
+        `explored` says the step's action was not the greedy one: the open windows then end
+        before it and bootstrap from `obs` (Watkins's cut), so that no stored return carries
+        the rewards of an exploratory action that the greedy policy would not take.
+        """
         if self.n == 1:
             return [(obs, action, reward, next_obs, bool(terminated), self.gamma)]
+        out = self._drain(obs, False) if explored and self._rewards else []
         self._obs.append(np.array(obs, dtype=np.float32))
         self._actions.append(int(action))
         self._rewards.append(float(reward))
         self._last_next_obs = next_obs
         if terminated or truncated:
-            return self._drain(next_obs, bool(terminated))
+            return out + self._drain(next_obs, bool(terminated))
         if len(self._rewards) < self.n:
-            return []
+            return out
         ret = 0.0
         for r in reversed(self._rewards):
             ret = r + self.gamma * ret
-        out = [(self._obs[0], self._actions[0], ret, next_obs, False, self.gamma**self.n)]
+        out.append((self._obs[0], self._actions[0], ret, next_obs, False, self.gamma**self.n))
         del self._obs[0], self._actions[0], self._rewards[0]
         return out
 
