@@ -157,7 +157,7 @@ def test_video_stops_while_it_writes_and_leaves_no_file(tmp_path, tiny_map):
         "video", "--policy", "astar", "--world", "physics", "--map", str(tiny_map),
         "--out", str(video), "--size", "64x48", "--no-progress",
     )  # fmt: skip
-    target = "dronenav_mj.render:VideoWriter.append"
+    target = "dronenav_mj.video:VideoWriter.append"
     proc, markers = start_paused(argv, tmp_path, target, nth=5, when="before")
     wait_paused(proc, markers)
     proc.send_signal(signal.SIGTERM)
