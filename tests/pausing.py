@@ -31,8 +31,10 @@ if spec:
 
     def pause():
         Path(markers, f"paused-{os.getpid()}").write_text("paused")
-        while True:
-            time.sleep(3600)
+        parent = os.getppid()
+        while os.getppid() == parent:  # held until signalled; gone if its test process dies
+            time.sleep(0.2)
+        os._exit(1)
 
     def wrapper(*args, **kwargs):
         hit = not file or bool(args) and Path(str(args[0])).name == file
