@@ -184,10 +184,14 @@ def test_frames_larger_than_the_scene_buffer_work_and_leave_the_model_alone(quad
 def test_a_missing_gl_backend_is_one_clear_line(gl):
     if gl == "osmesa" and Path("/usr/lib/x86_64-linux-gnu/libOSMesa.so.8").exists():
         pytest.skip("OSMesa is installed here, so MUJOCO_GL=osmesa works")
+    # Some PyOpenGL releases import an absent OSMesa lazily, so the context is made too.
     code = (
         "import dronenav_mj.render as r\n"
         "try:\n"
-        "    r.import_mujoco()\n"
+        "    mujoco = r.import_mujoco()\n"
+        "    xml = '<mujoco><worldbody><camera name=\"overview\"/></worldbody></mujoco>'\n"
+        "    model = mujoco.MjModel.from_xml_string(xml)\n"
+        "    r.MujocoFrames(model, mujoco.MjData(model), 16, 16)\n"
         "except r.RenderUnavailableError as e:\n"
         "    assert isinstance(e, ValueError) and isinstance(e, RuntimeError)\n"
         "    print(e)\n"
