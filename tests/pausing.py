@@ -9,6 +9,7 @@ defined by progress, on a fast or a loaded machine alike.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -50,6 +51,12 @@ if spec:
 """
 
 
+def default_sigint() -> None:
+    """preexec_fn: Ctrl-C back to its default in the child. A suite started as a background job
+    inherits SIGINT ignored, and Python keeps an inherited SIG_IGN, so SIGINT would do nothing."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def cli(*args: str) -> list[str]:
     """The argv of `python -m dronenav_mj ARGS`."""
     return [sys.executable, "-m", "dronenav_mj", *args]
@@ -73,6 +80,7 @@ def start_paused(
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         start_new_session=True,
+        preexec_fn=default_sigint,
     )
     return proc, markers
 

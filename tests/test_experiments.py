@@ -8,6 +8,7 @@ import time
 from dataclasses import replace
 
 import pytest
+from pausing import default_sigint
 
 from dronenav_mj.experiments.claims import DOES_NOT_HOLD, HOLDS, INCONCLUSIVE, verdict
 from dronenav_mj.experiments.report import grid_physics_disagreements
@@ -217,7 +218,9 @@ def _slow_reproduce(out, heartbeat_s: float) -> subprocess.Popen:
         "p = replace(r.PROFILES['tiny'], name='slow', episodes=10**6, sb3=False)\n"
         f"r.reproduce(p, {str(out)!r}, progress=False, video=False, group_size=1)\n"
     )
-    return subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
+    return subprocess.Popen(
+        [sys.executable, "-c", script], stderr=subprocess.PIPE, preexec_fn=default_sigint
+    )
 
 
 def _wait_for(proc: subprocess.Popen, *patterns: str, root) -> float:

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
-from pausing import cli, live_members, start_paused, stop, wait_paused
+from pausing import cli, default_sigint, live_members, start_paused, stop, wait_paused
 
 TINY = "....G\n.#.#.\n.#...\n...#.\nS....\n"
 EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -70,7 +70,10 @@ def train_ref(tiny_map, tmp_path_factory) -> list[dict]:
 def test_train_stops_while_it_imports(tmp_path, tiny_map, train_ref, sig):
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        cli(*train_args(tiny_map, out)), stderr=subprocess.PIPE, start_new_session=True
+        cli(*train_args(tiny_map, out)),
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        preexec_fn=default_sigint,
     )
     proc.send_signal(sig)  # wherever it is: starting Python, importing, or already training
     code, stderr = finish(proc)
