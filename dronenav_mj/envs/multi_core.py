@@ -53,17 +53,6 @@ __all__ = [
 ]
 
 
-def check_action(action: object, n: int) -> int:
-    """The action as an int in 0..n-1, or ValueError naming the bad value."""
-    try:
-        a = int(action)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"action must be an integer in 0..{n - 1}, got {action!r}") from None
-    if a != action or not 0 <= a < n:
-        raise ValueError(f"action must be an integer in 0..{n - 1}, got {action!r}")
-    return a
-
-
 def agent_names(k: int) -> list[str]:
     """drone_0, drone_1, ... (PettingZoo's name_i convention)."""
     return [f"{AGENT_PREFIX}{i}" for i in range(k)]
@@ -270,7 +259,7 @@ class MultiDroneEnv(ParallelEnv):
             if name not in actions:
                 raise ValueError(f"no action for {name}")
             i = self.possible_agents.index(name)
-            joint[i] = check_action(actions[name], self.task.action_space.n)
+            joint[i] = mdp.check_action(actions[name], self.task.action_space.n)
         return joint
 
     def _cell(self, flat: int) -> tuple[int, int]:
