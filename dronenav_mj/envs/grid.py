@@ -5,14 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
 from dronenav_mj import mdp
+from dronenav_mj.envs.base import NavEnv
 from dronenav_mj.maps import Cell, GridMap, pillar_name
 
 
-class GridNavEnv(gym.Env):
+class GridNavEnv(NavEnv):
     """Discrete grid navigation: Discrete(4) actions, the reward table and observations of mdp.py."""
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
@@ -33,11 +33,11 @@ class GridNavEnv(gym.Env):
         slip: float = 0.0,
         allow_wait: bool = False,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"unknown render_mode {render_mode!r} (choose from rgb_array, ansi)")
+        self._check_render_mode(render_mode)
         if isinstance(cell_pixels, bool) or not isinstance(cell_pixels, int) or cell_pixels < 1:
             raise ValueError(f"cell_pixels must be a positive integer, got {cell_pixels!r}")
-        self.task = mdp.NavTask(
+        self._init_task(
+            render_mode,
             map,
             obs_mode,
             reward,
@@ -50,45 +50,20 @@ class GridNavEnv(gym.Env):
             slip,
             allow_wait,
         )
-        self.grid = self.task.grid
-        self.obs_mode = obs_mode
-        self.max_episode_steps = self.task.max_episode_steps
-        self.render_mode = render_mode
         self.cell_pixels = cell_pixels
-        self.action_space = self.task.action_space
         self._static = not self.grid.movers and not self.task.allow_wait
         self._n_actions, self._slip, self._movers = (
             self.task.n_actions,
             self.task.slip,
             self.task.has_movers,
         )
-        self.observation_space = self.task.observation_space
-        self._cell: Cell = self.grid.start
-        self._goal: Cell = self.grid.goal
-        self._table = self.task.table(self._goal)
-        self._steps = 0
-        self._trail: list[Cell] = [self._cell]
         self._last: dict[str, Any] = {}
-
-    @property
-    def obs_scale(self) -> np.ndarray:
-        """Factors turning observations into the integer cell features (tabular keys)."""
-        return self.task.obs_scale
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        super().reset(seed=seed)
-        self._cell, self._goal = self.task.sample_pair(self.np_random, options)
-        self._table = self.task.table(self._goal)
-        self._steps = 0
-        self._trail = [self._cell]
+        info = self._new_episode(seed, options)
         self._last = {}
-        info = {
-            "cell": self._cell,
-            "goal": self._goal,
-            "distance": mdp.manhattan(self._cell, self._goal),
-        }
         return self.task.observe(self._cell, self._goal, 0), info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -109,8 +84,7 @@ class GridNavEnv(gym.Env):
             info["collision_with"] = hit
         if outcome != mdp.COLLISION:
             self._cell = after
-        self._steps += 1
-        truncated = not terminated and self._steps >= self.max_episode_steps
+        truncated = self._count_step(terminated)
         info["TimeLimit.truncated"] = truncated
         self._trail.append(after)
         self._last = {"action": a, "reward": reward, "outcome": outcome}
@@ -119,16 +93,6 @@ class GridNavEnv(gym.Env):
         else:
             obs = self._table[after[1], after[0]].copy()
         return obs, reward, terminated, truncated, info
-
-    @property
-    def cell(self) -> Cell:
-        """The drone's current cell."""
-        return self._cell
-
-    @property
-    def goal(self) -> Cell:
-        """The current episode's goal cell."""
-        return self._goal
 
     def render(self) -> np.ndarray | str | None:
         if self.render_mode == "ansi":

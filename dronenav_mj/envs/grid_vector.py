@@ -30,17 +30,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from gymnasium.vector import AutoresetMode, VectorEnv
-from gymnasium.vector.utils import batch_space
+from gymnasium.vector import AutoresetMode
 
 from dronenav_mj import mdp
-from dronenav_mj.envs.vector_info import (
-    check_actions,
-    masked,
-    parse_autoreset_mode,
-    restore,
-    snapshot,
-)
+from dronenav_mj.envs.base import NavVectorEnv
+from dronenav_mj.envs.vector_info import check_actions, masked, restore, snapshot
 from dronenav_mj.maps import HOVER, Cell, GridMap, mover_name, pillar_name
 
 # Outcome codes, ordered so that `code <= COLLISION` means "terminated"; RESET marks a copy whose
@@ -230,10 +224,10 @@ class GridLookup:
         return code, after
 
 
-class GridNavVectorEnv(VectorEnv):
+class GridNavVectorEnv(NavVectorEnv):
     """B copies of GridNavEnv stepped together as integer arrays (see the module docstring)."""
 
-    metadata: dict[str, Any] = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    single_env_name = "GridNavEnv"
 
     def __init__(
         self,
@@ -252,14 +246,10 @@ class GridNavVectorEnv(VectorEnv):
         slip: float = 0.0,
         allow_wait: bool = False,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if render_mode is not None:
-            raise ValueError("GridNavVectorEnv does not render; use GridNavEnv for frames")
-        self.autoreset_mode = parse_autoreset_mode(autoreset_mode)
-        self.task = mdp.NavTask(
+        self._check_count("num_envs", num_envs)
+        self._init_mode(render_mode, autoreset_mode)
+        self._init_task(
+            num_envs,
             map,
             obs_mode,
             reward,
@@ -272,16 +262,6 @@ class GridNavVectorEnv(VectorEnv):
             slip,
             allow_wait,
         )
-        self.grid = self.task.grid
-        self.num_envs = int(num_envs)
-        self.obs_mode = obs_mode
-        self.max_episode_steps = self.task.max_episode_steps
-        self.render_mode = None
-        self.metadata = {**type(self).metadata, "autoreset_mode": self.autoreset_mode}
-        self.single_action_space = self.task.action_space
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.single_observation_space = self.task.observation_space
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
 
         self._lk = GridLookup(self.grid, obs_mode, patch_size, allow_wait)
         self._movers = self._lk.movers
@@ -308,9 +288,7 @@ class GridNavVectorEnv(VectorEnv):
         self._dist = self._fixed_dist[self._pos]
         self._steps = np.zeros(b, dtype=np.int64)
         self._obs_cell = self._pos.copy()
-        self._needs_reset = np.zeros(b, dtype=bool)
         self._all_fixed_goal = True
-        self._was_reset = False
 
     # ------------------------------------------------------------ public state
 
@@ -335,11 +313,6 @@ class GridNavVectorEnv(VectorEnv):
         """Current episode goal (x, y) of every copy, shape (B, 2)."""
         return self._lk.xy[self._gpos]
 
-    @property
-    def obs_scale(self) -> np.ndarray:
-        """Factors turning observations into the integer cell features (tabular keys)."""
-        return self.task.obs_scale
-
     # ------------------------------------------------------------ reset
 
     def reset(
@@ -349,23 +322,8 @@ class GridNavVectorEnv(VectorEnv):
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))):
             raise ValueError(f"seed must be an integer or None, got {seed!r}")
         super().reset(seed=None if seed is None else int(seed))
-        options = dict(options or {})
-        mask = options.pop("reset_mask", None)
-        unknown = set(options) - {"start", "goal"}
-        if unknown:
-            raise ValueError(
-                f"unknown reset option {sorted(unknown)[0]!r} (known: start, goal, reset_mask)"
-            )
+        idx, options = self._reset_selection(options)
         b = self.num_envs
-        if mask is None:
-            idx = np.arange(b)
-        else:
-            mask = np.asarray(mask)
-            if mask.shape != (b,) or mask.dtype != np.bool_:
-                raise ValueError(f"reset_mask must be a bool array of shape ({b},)")
-            idx = np.flatnonzero(mask)
-            if idx.size == 0:
-                raise ValueError("reset_mask must select at least one copy")
         start = self._option_cells(options, "start", idx)
         goal = self._option_cells(options, "goal", idx)
         self._dist = self._dist.copy()  # the last step's info["distance"] must not change
@@ -381,16 +339,10 @@ class GridNavVectorEnv(VectorEnv):
 
     def _option_cells(self, options: dict, key: str, idx: np.ndarray) -> np.ndarray | None:
         """Flat cell indices of a start/goal option for the copies `idx` (None if absent)."""
-        if key not in options:
+        value = self._option_xy(options, key)
+        if value is None:
             return None
-        value = np.asarray(options[key])
-        b = self.num_envs
-        if value.dtype.kind not in "iu" or value.shape not in ((2,), (b, 2)):
-            raise ValueError(
-                f"reset option {key!r} must be an integer (x, y) or an array of shape ({b}, 2), "
-                f"got {options[key]!r}"
-            )
-        xy = np.broadcast_to(value, (b, 2))[idx].astype(np.int64)
+        xy = value[idx].astype(np.int64)
         n = self.grid.size
         inside = np.all((xy >= 0) & (xy < n), axis=1)
         if not inside.all():
@@ -525,17 +477,10 @@ class GridNavVectorEnv(VectorEnv):
         self, actions: Any
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """One action per copy; finished copies are reset per `autoreset_mode`."""
-        if not self._was_reset:
-            raise RuntimeError("call reset() before step()")
+        self._check_steppable()
         a = check_actions(actions, self.num_envs, self._lk.actions)
         lk = self._lk
         mode = self.autoreset_mode
-        if mode == AutoresetMode.DISABLED and self._needs_reset.any():
-            i = int(np.argmax(self._needs_reset))
-            raise RuntimeError(
-                f"copy {i} finished its episode: reset it with options={{'reset_mask': ...}} "
-                "before stepping it (autoreset_mode=DISABLED)"
-            )
         reset_now = self._needs_reset
         reset_idx = reset_now.nonzero()[0] if mode == AutoresetMode.NEXT_STEP else _NONE
         slipped = None
@@ -661,11 +606,8 @@ class GridNavVectorEnv(VectorEnv):
             "cell": lk.xy.take(self._obs_cell, axis=0),
             "distance": self._dist.copy(),
         }
-        final_obs = np.full(self.num_envs, None, dtype=object)
-        final_obs[idx] = list(obs[idx])
         info: dict[str, Any] = {
-            "final_obs": final_obs,
-            "_final_obs": done.copy(),
+            **self._final_obs(obs, done),
             "final_info": masked(values, done),
             "_final_info": done.copy(),
         }
@@ -707,13 +649,6 @@ class GridNavVectorEnv(VectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         """Nothing to release: the copies are plain arrays."""
-
-    def __repr__(self) -> str:
-        return (
-            f"GridNavVectorEnv({self.grid.name or f'{self.grid.size}x{self.grid.size}'}, "
-            f"num_envs={self.num_envs}, obs_mode={self.obs_mode!r}, "
-            f"start_goal={self.task.start_goal!r}, autoreset_mode={self.autoreset_mode.value})"
-        )
 
 
 _NONE = np.zeros(0, dtype=np.intp)
