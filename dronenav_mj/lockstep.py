@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from dronenav_mj import mdp
 from dronenav_mj.agents.base import EnvSpec, atomic_write_bytes, save_checkpoint
 from dronenav_mj.runlog import RunLog
 from dronenav_mj.train import (
@@ -53,12 +54,6 @@ def lockstep_problem(cfg: RunConfig) -> str | None:
         return "lockstep training covers the grid world"
     if cfg.num_envs != 1:
         return "lockstep training gives each run one env (num_envs 1)"
-    if cfg.env.get("slip"):
-        return "slip draws from each env's generator every step (lanes would share one)"
-    from dronenav_mj.maps import load_map
-
-    if load_map(cfg.map, cfg.start, cfg.goal).movers:
-        return "maps with movers train one run at a time"
     if cfg.algo in TABULAR_ALGOS:
         return None
     if cfg.algo not in DQN_ALGOS:
@@ -93,7 +88,11 @@ def make_learner(cfgs: list[RunConfig], specs: list[EnvSpec] | None = None) -> A
 
 
 class LaneEnvs:
-    """One grid env lane per run: vector envs for runs with equal env configs, reset here."""
+    """One grid env lane per run: vector envs for runs with equal env configs, reset here.
+
+    Slips are drawn here, one uniform per step from the lane's own generator as GridNavEnv
+    draws them from its `np_random`, and the vector envs (built without slip) execute them.
+    """
 
     def __init__(self, cfgs: list[RunConfig]) -> None:
         from dataclasses import replace
@@ -107,9 +106,12 @@ class LaneEnvs:
             groups.setdefault(repr(env_part), []).append(i)
         self.k = len(cfgs)
         self.parts: list[tuple[np.ndarray, Any]] = []
+        self.slip = np.array([mdp.check_slip(c.env.get("slip", 0.0)) for c in cfgs])
         for lanes in groups.values():
+            cfg = cfgs[lanes[0]]
             venv = vector_env_from_config(
-                replace(cfgs[lanes[0]], num_envs=len(lanes)), autoreset_mode="Disabled"
+                replace(cfg, num_envs=len(lanes), env={**cfg.env, "slip": 0.0}),
+                autoreset_mode="Disabled",
             )
             self.parts.append((np.array(lanes), venv))
         self.rngs = [seeding.np_random(c.seed)[0] for c in cfgs]
@@ -159,6 +161,10 @@ class LaneEnvs:
         collision = np.zeros(k, dtype=bool)
         off = np.zeros(k, dtype=bool)
         nxt = np.empty_like(self.obs)
+        actions = np.array(actions)
+        for lane in np.flatnonzero(self.slip):
+            u = float(self.rngs[lane].random())
+            actions[lane] = mdp.slip_action(int(actions[lane]), u, float(self.slip[lane]))[0]
         for members, venv in self.parts:
             o, r, te, tr, info = venv.step(actions[members])
             nxt[members], reward[members], term[members], trunc[members] = o, r, te, tr

@@ -98,6 +98,31 @@ def test_a_run_does_not_depend_on_its_group(algo, kw):
         assert _comparable(rows[seeds.index(3)]) == alone, seeds
 
 
+@pytest.mark.parametrize("algo", ["qlearning", "dqn"])
+@pytest.mark.parametrize(
+    "map_spec,kw",
+    [
+        ("random:8:0.15:4:3", {}),
+        ("random:8:0.15:4:3", {"env": {"slip": 0.2}, "start_goal": "random"}),
+        ("paper10", {"env": {"slip": 0.1}}),
+    ],
+)
+def test_slip_and_movers_do_not_depend_on_the_group(algo, map_spec, kw):
+    """Mover maps (each lane on its own phase) and slip (each lane draws from its own run's
+    generator): seed 3 beside {0, 5} gives the rows of seed 3 alone."""
+    agent = QUICK_DQN if algo == "dqn" else {}
+
+    def cfg(seed: int) -> RunConfig:
+        return RunConfig(
+            algo=algo, map=map_spec, episodes=20, seed=seed, obs_mode="relative", agent=agent, **kw
+        )
+
+    assert lockstep_problem(cfg(3)) is None
+    alone = _comparable(_rows_single(cfg(3)))
+    rows = _rows_lockstep([cfg(s) for s in (0, 3, 5)])
+    assert _comparable(rows[1]) == alone
+
+
 def test_lanes_of_different_maps_and_budgets():
     """Runs on different maps with different budgets share a group; each matches its own fit."""
     cfgs = [
@@ -145,9 +170,8 @@ def test_train_seeds_writes_ordinary_run_dirs(tmp_path, capsys):
 
 
 def test_runs_that_cannot_share_updates_train_alone(tmp_path):
-    """An algorithm without a lockstep learner, or slip, gives ordinary runs one by one."""
+    """An algorithm without a lockstep learner gives ordinary runs one by one."""
     assert lockstep_problem(_cfg("anidvn", 0, 5)) is not None
-    assert lockstep_problem(_cfg("qlearning", 0, 5, env={"slip": 0.1})) is not None
     nstep = _cfg("dqn", 0, 5, agent={"n_step": "3", "learning_starts": "10"})
     assert "n-step" in lockstep_problem(nstep)
     summaries = train_seeds(_cfg("ac", 0, 3), [0, 1], tmp_path / "ac", progress=False)
