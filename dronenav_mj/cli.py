@@ -19,14 +19,16 @@ class UserError(Exception):
     """An error in what the user asked for: reported as one line, exit code 2."""
 
 
-def _cell(text: str) -> tuple[int, int]:
+def _cell(text: str) -> tuple[int, ...]:
     parts = text.split(",")
     try:
-        if len(parts) != 2:
+        if len(parts) not in (2, 3):
             raise ValueError
-        return int(parts[0]), int(parts[1])
+        return tuple(int(p) for p in parts)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y (two integers), got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected X,Y (two integers) or X,Y,Z on a 3D map, got {text!r}"
+        ) from None
 
 
 def _positive_int(text: str) -> int:
@@ -162,7 +164,9 @@ def set_keys_help(agents: bool = True) -> str:
 def _start_goal(p: argparse.ArgumentParser, default: str) -> None:
     """The --start and --goal X,Y options."""
     for name in ("--start", "--goal"):
-        p.add_argument(name, type=_cell, default=None, help=f"X,Y (default: {default})")
+        p.add_argument(
+            name, type=_cell, default=None, help=f"X,Y, or X,Y,Z on a 3D map (default: {default})"
+        )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -415,7 +419,9 @@ def build_parser() -> argparse.ArgumentParser:
     msub = p.add_subparsers(dest="maps_command", required=True)
     msub.add_parser("list", help="list the built-in maps")
     ps = msub.add_parser("show", help="show a map")
-    ps.add_argument("map", help="built-in name, random:N:DENSITY:SEED or a file")
+    ps.add_argument(
+        "map", help="built-in name, random:N:DENSITY:SEED, random3d:N:H:DENSITY:SEED or a file"
+    )
     _start_goal(ps, "the map's")
     ps.add_argument("--scen", default=None, help="Moving AI .scen file, or random[:SEED]")
     ps.add_argument("--agents", type=_positive_int, default=None, help="the first K drones")
@@ -805,15 +811,16 @@ def cmd_maps(args: argparse.Namespace) -> int:
                 {
                     k: info[k]
                     for k in (
-                        *("size", "obstacles", "start", "goal", "movers"),
+                        *("size", "height", "obstacles", "start", "goal", "movers"),
                         *("optimal_length", "optimal_path"),
                     )
+                    if k in info
                 }
             )
         )
         return 0
-    print(grid.drawing(), end="")
-    print(f"size {grid.size}x{grid.size}, {len(grid.obstacles)} obstacles")
+    print(grid.drawing_layers() if grid.height else grid.drawing(), end="")
+    print(f"size {grid.shape_text}, {len(grid.obstacles)} obstacles")
     if grid.movers:
         print(f"{len(grid.movers)} movers (digit: cell at step 0, o: route), period {grid.period}")
     print(f"start {grid.start}, goal {grid.goal}, A* optimal length {info['optimal_length']}")

@@ -1,4 +1,4 @@
-"""Grid maps: the GridMap type, built-in layouts, text and Moving AI parsing, shortest paths."""
+"""Grid maps: the GridMap type (planar or a stack of layers), built-in layouts, parsing, shortest paths."""
 
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-Cell = tuple[int, int]
+Cell = tuple[int, ...]
+"""(x, y) on a planar map, (x, y, z) on a stack of layers (z = layer index from the bottom)."""
 Route = tuple[Cell, ...]
 """A mover's cyclic route: it is in cell `t mod len(route)` at step t."""
 
@@ -20,6 +21,19 @@ MAX_SIZE = 512
 """Largest accepted N: a bigger map is almost certainly a typo, and would not fit a physics scene."""
 
 NEIGHBOURS: tuple[Cell, ...] = ((0, 1), (0, -1), (-1, 0), (1, 0))
+NEIGHBOURS_3D: tuple[Cell, ...] = (
+    (0, 1, 0),
+    (0, -1, 0),
+    (-1, 0, 0),
+    (1, 0, 0),
+    (0, 0, 1),
+    (0, 0, -1),
+)
+"""The six moves of a stack: up (+y), down (-y), left (-x), right (+x), ascend (+z), descend (-z)."""
+MAX_HEIGHT = 64
+"""Most layers a stack may have (a bigger one is almost certainly a typo)."""
+LAYER_SEPARATOR = "---"
+"""The line between two layers of a stack (bottom layer first)."""
 HOVER = 4
 """The optional hover action (`allow_wait=True`): the last action id, the drone holds its cell."""
 MOVER_PREFIX = "mover"
@@ -47,6 +61,8 @@ class GridMap:
     """The (start, goal) of each drone named by `agent:` lines; empty for a one-drone map."""
     movers: tuple[Route, ...] = ()
     """Routes of the moving obstacles (empty: a static map)."""
+    height: int = 0
+    """0 for a planar map (cells (x, y)); H >= 2 for a stack of H layers (cells (x, y, z))."""
 
     def __post_init__(self) -> None:
         if isinstance(self.size, bool) or not isinstance(self.size, (int, np.integer)):
@@ -56,13 +72,17 @@ class GridMap:
         if self.size > MAX_SIZE:
             raise ValueError(f"map size {self.size} exceeds the maximum {MAX_SIZE}")
         object.__setattr__(self, "size", int(self.size))
-        obstacles = frozenset(_as_cell(c, "obstacle") for c in self.obstacles)
+        self._check_height()
+        dims = self.dims
+        obstacles = frozenset(_as_cell(c, "obstacle", dims) for c in self.obstacles)
         object.__setattr__(self, "obstacles", obstacles)
-        object.__setattr__(self, "start", _as_cell(self.start, "start"))
-        object.__setattr__(self, "goal", _as_cell(self.goal, "goal"))
+        object.__setattr__(self, "start", _as_cell(self.start, "start", dims))
+        object.__setattr__(self, "goal", _as_cell(self.goal, "goal", dims))
         for cell in obstacles:
             if not self.in_bounds(cell):
-                raise ValueError(f"obstacle {cell} lies outside the {self.size}x{self.size} grid")
+                raise ValueError(f"obstacle {cell} lies outside the {self.shape_text} grid")
+        if self.height and (self.movers or self.agents):
+            raise ValueError("movers and agent lines need a planar map, not a stack of layers")
         movers = tuple(
             tuple(_as_cell(c, f"mover {i} cell") for c in route)
             for i, route in enumerate(self.movers)
@@ -81,6 +101,30 @@ class GridMap:
         for i, (s, g) in enumerate(agents):
             self.check_agent(s, g, agents[:i])
 
+    def _check_height(self) -> None:
+        h = self.height
+        if isinstance(h, bool) or not isinstance(h, (int, np.integer)):
+            raise ValueError(f"map height must be an integer, got {h!r}")
+        if h != 0 and not 2 <= h <= MAX_HEIGHT:
+            raise ValueError(f"a stack needs 2 to {MAX_HEIGHT} layers, got {h}")
+        object.__setattr__(self, "height", int(h))
+
+    @property
+    def dims(self) -> int:
+        """2 for a planar map, 3 for a stack of layers."""
+        return 3 if self.height else 2
+
+    @property
+    def moves(self) -> tuple[Cell, ...]:
+        """The cell offset of every move action: NEIGHBOURS, or NEIGHBOURS_3D on a stack."""
+        return NEIGHBOURS_3D if self.height else NEIGHBOURS
+
+    @property
+    def shape_text(self) -> str:
+        """`NxN`, or `NxNxH` for a stack."""
+        n = self.size
+        return f"{n}x{n}x{self.height}" if self.height else f"{n}x{n}"
+
     def check_agent(self, start: Cell, goal: Cell, others: Iterable[tuple[Cell, Cell]]) -> None:
         """check_pair, and ValueError when the start or goal is another drone's."""
         self.check_pair(start, goal)
@@ -91,8 +135,9 @@ class GridMap:
                 raise ValueError(f"two drones have the goal {goal}")
 
     def in_bounds(self, cell: Cell) -> bool:
-        """Whether a cell lies inside the grid."""
-        return 0 <= cell[0] < self.size and 0 <= cell[1] < self.size
+        """Whether a cell lies inside the grid (and the stack)."""
+        inside = 0 <= cell[0] < self.size and 0 <= cell[1] < self.size
+        return inside and (not self.height or 0 <= cell[2] < self.height)
 
     def is_free(self, cell: Cell) -> bool:
         """Whether a cell lies inside the grid and holds no obstacle."""
@@ -101,8 +146,8 @@ class GridMap:
     def check_pair(self, start: Cell, goal: Cell) -> None:
         """Raise ValueError unless start/goal are inside, free, distinct and connected."""
         for label, cell in (("start", start), ("goal", goal)):
-            if not self.in_bounds(cell):
-                raise ValueError(f"{label} {cell} lies outside the {self.size}x{self.size} grid")
+            if len(cell) != self.dims or not self.in_bounds(cell):
+                raise ValueError(f"{label} {cell} lies outside the {self.shape_text} grid")
             if cell in self.obstacles:
                 raise ValueError(f"{label} {cell} is on an obstacle")
         if start == goal:
@@ -115,6 +160,15 @@ class GridMap:
                 raise ValueError(f"start {start} holds mover {hit.index(start)} at step 0")
             if astar_path(self, start, goal) is None:
                 raise ValueError(f"goal {goal} is not reachable from start {start} past the movers")
+
+    @cached_property
+    def block_names(self) -> dict[Cell, str]:
+        """A stack's obstacle voxel -> the name of the box of its vertical run (obstacle_name)."""
+        return {
+            (x, y, z): block_name(x, y, z0, z1)
+            for x, y, z0, z1 in vertical_runs(self)
+            for z in range(z0, z1 + 1)
+        }
 
     # ------------------------------------------------------------ movers in time
 
@@ -155,23 +209,27 @@ class GridMap:
             self.name,
             self.agents,
             self.movers,
+            self.height,
         )
 
     def occupancy(self) -> np.ndarray:
-        """Boolean array indexed [y, x], True where an obstacle stands."""
-        occ = np.zeros((self.size, self.size), dtype=bool)
-        for x, y in self.obstacles:
-            occ[y, x] = True
+        """Boolean array indexed [y, x] ([z, y, x] on a stack), True where an obstacle stands."""
+        shape = (self.height,) * (self.dims - 2) + (self.size, self.size)
+        occ = np.zeros(shape, dtype=bool)
+        for cell in self.obstacles:
+            occ[cell[::-1]] = True
         return occ
 
+    def cells(self) -> list[Cell]:
+        """Every cell, row by row from the south (and layer by layer from the bottom)."""
+        n = self.size
+        if self.height:
+            return [(x, y, z) for z in range(self.height) for y in range(n) for x in range(n)]
+        return [(x, y) for y in range(n) for x in range(n)]
+
     def free_cells(self) -> list[Cell]:
-        """All free cells, row by row from the south."""
-        return [
-            (x, y)
-            for y in range(self.size)
-            for x in range(self.size)
-            if (x, y) not in self.obstacles
-        ]
+        """All free cells, row by row from the south (and layer by layer from the bottom)."""
+        return [c for c in self.cells() if c not in self.obstacles]
 
     def reachable_from(self, cell: Cell) -> set[Cell]:
         """Free cells 4-connected to `cell` (itself included)."""
@@ -185,7 +243,14 @@ class GridMap:
         return seen
 
     def neighbours(self, cell: Cell) -> Iterable[Cell]:
-        """Free 4-connected neighbours of a cell."""
+        """Free 4-connected (6-connected on a stack) neighbours of a cell."""
+        if self.height:
+            x, y, z = cell
+            for dx, dy, dz in NEIGHBOURS_3D:
+                nxt = (x + dx, y + dy, z + dz)
+                if self.is_free(nxt):
+                    yield nxt
+            return
         x, y = cell
         for dx, dy in NEIGHBOURS:
             nxt = (x + dx, y + dy)
@@ -193,12 +258,22 @@ class GridMap:
                 yield nxt
 
     def to_text(self) -> str:
-        """The ASCII text format (first line = northernmost row)."""
+        """The ASCII text format (first line = northernmost row; a stack's layers bottom first)."""
+        if self.height:
+            layers = [self._layer_rows(z) for z in range(self.height)]
+            return f"\n{LAYER_SEPARATOR}\n".join("\n".join(rows) for rows in layers) + "\n"
+        rows = self._layer_rows(None)
+        rows += [f"{AGENT_PREFIX} {s[0]},{s[1]} {g[0]},{g[1]}" for s, g in self.agents]
+        rows += [route_line(r) for r in self.movers]
+        return "\n".join(rows) + "\n"
+
+    def _layer_rows(self, z: int | None) -> list[str]:
+        """The text rows of layer z (None: the planar map), north row first."""
         rows = []
         for y in range(self.size - 1, -1, -1):
             row = []
             for x in range(self.size):
-                c = (x, y)
+                c = (x, y) if z is None else (x, y, z)
                 if c == self.start:
                     row.append(TEXT_START)
                 elif c == self.goal:
@@ -208,9 +283,7 @@ class GridMap:
                 else:
                     row.append(TEXT_FREE)
             rows.append("".join(row))
-        rows += [f"{AGENT_PREFIX} {s[0]},{s[1]} {g[0]},{g[1]}" for s, g in self.agents]
-        rows += [route_line(r) for r in self.movers]
-        return "\n".join(rows) + "\n"
+        return rows
 
     def drawing(self) -> str:
         """to_text() with every mover drawn: its index at its step-0 cell, `o` on the rest of its route."""
@@ -227,13 +300,27 @@ class GridMap:
         lines = ["".join(r) for r in rows] + [route_line(r) for r in self.movers]
         return "\n".join(lines) + "\n"
 
+    def drawing_layers(self) -> str:
+        """A stack's layers top first, each under a `layer z` heading (what `maps show` prints)."""
+        blocks = [
+            f"layer {z}" + (" (top)" if z == self.height - 1 else " (bottom)" if z == 0 else "")
+            + "\n" + "\n".join(self._layer_rows(z))
+            for z in range(self.height - 1, -1, -1)
+        ]
+        return "\n".join(blocks) + "\n"
+
     def to_dict(self) -> dict:
-        """JSON-ready description (size, obstacles, start, goal, movers, optimal length and path)."""
+        """JSON-ready description (size, obstacles, start, goal, movers, optimal length and path).
+
+        A stack adds `height`; its cells are [x, y, z].
+        """
         path = astar_path(self)
         assert path is not None  # validated on construction
+        layers = {"height": self.height} if self.height else {}
         return {
             "name": self.name,
             "size": self.size,
+            **layers,
             "obstacles": sorted([list(c) for c in self.obstacles]),
             "start": list(self.start),
             "goal": list(self.goal),
@@ -243,15 +330,18 @@ class GridMap:
         }
 
 
-def _as_cell(value: object, label: str) -> Cell:
+def _as_cell(value: object, label: str, dims: int = 2) -> Cell:
     try:
-        x, y = value  # type: ignore[misc]
-    except (TypeError, ValueError):
-        raise ValueError(f"{label} must be an (x, y) pair, got {value!r}") from None
-    for v in (x, y):
+        coords = tuple(value)  # type: ignore[arg-type]
+    except TypeError:
+        coords = ()
+    if len(coords) != dims:
+        what = "an (x, y) pair" if dims == 2 else "an (x, y, z) triple"
+        raise ValueError(f"{label} must be {what}, got {value!r}") from None
+    for v in coords:
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
             raise ValueError(f"{label} must have integer coordinates, got {value!r}")
-    return int(x), int(y)
+    return tuple(int(v) for v in coords)
 
 
 def check_route(size: int, obstacles: frozenset[Cell], start: Cell, route: Route) -> None:
@@ -281,6 +371,29 @@ def pillar_name(cell: Cell) -> str:
     return f"pillar_{cell[0]}_{cell[1]}"
 
 
+def block_name(x: int, y: int, z0: int, z1: int) -> str:
+    """Name of the box of a stack's vertical obstacle run at (x, y), layers z0..z1 (its geom)."""
+    return f"block_{x}_{y}_{z0}_{z1}"
+
+
+def vertical_runs(grid: GridMap) -> list[tuple[int, int, int, int]]:
+    """Every maximal vertical run of a stack's obstacle voxels as (x, y, z0, z1), z1 inclusive."""
+    runs = []
+    for x, y, z in sorted(grid.obstacles, key=lambda c: (c[0], c[1], c[2])):
+        if runs and runs[-1][:2] == (x, y) and runs[-1][3] == z - 1:
+            runs[-1] = (x, y, runs[-1][2], z)
+        else:
+            runs.append((x, y, z, z))
+    return runs
+
+
+def obstacle_name(grid: GridMap, cell: Cell) -> str:
+    """What a collision with an obstacle cell reports: its pillar, or on a stack its run's box."""
+    if not grid.height:
+        return pillar_name(cell)
+    return grid.block_names[cell]
+
+
 def mover_name(index: int) -> str:
     """The name of mover `index` (its `info["collision_with"]` and its MuJoCo geom)."""
     return f"{MOVER_PREFIX}{index}"
@@ -299,7 +412,8 @@ def astar_path(
 ) -> list[Cell] | None:
     """Shortest path from start to goal (at step `phase`) as a list of cells, or None.
 
-    Without movers: A* on the 4-connected grid (Manhattan heuristic). With movers: A* over
+    Without movers: A* on the 4-connected grid (6-connected on a stack; Manhattan heuristic,
+    in 3D on a stack). With movers: A* over
     (cell, t mod L), every action one step; a drone holds its cell only by a move off the grid
     at an edge (a repeated cell in the path), or by hovering when `allow_wait`; a move that
     meets a mover (vertex or swap, `GridMap.mover_hit`) is never taken.
@@ -308,10 +422,9 @@ def astar_path(
     goal = grid.goal if goal is None else goal
     if grid.movers:
         return _timed_astar(grid, start, goal, phase % grid.period, allow_wait)
-    gx, gy = goal
 
     def h(c: Cell) -> int:
-        return abs(c[0] - gx) + abs(c[1] - gy)
+        return sum(abs(a - b) for a, b in zip(c, goal))
 
     g_cost = {start: 0}
     parent: dict[Cell, Cell] = {}
@@ -377,13 +490,17 @@ def _timed_astar(
 def bfs_path(
     grid: GridMap, start: Cell | None = None, goal: Cell | None = None
 ) -> list[Cell] | None:
-    """Breadth-first shortest path on the 4-connected grid ignoring movers, or None."""
+    """Breadth-first shortest path on the 4-connected grid (6 on a stack) ignoring movers, or None."""
     start = grid.start if start is None else start
     goal = grid.goal if goal is None else goal
-    return _bfs(grid.size, grid.obstacles, start, goal)
+    return _bfs(grid.size, grid.obstacles, start, goal, grid.height)
 
 
-def _bfs(n: int, obstacles: frozenset[Cell], start: Cell, goal: Cell) -> list[Cell] | None:
+def _bfs(
+    n: int, obstacles: frozenset[Cell], start: Cell, goal: Cell, height: int = 0
+) -> list[Cell] | None:
+    if height:
+        return _bfs3(n, height, obstacles, start, goal)
     parent: dict[Cell, Cell] = {}
     seen = {start}
     queue = deque([start])
@@ -395,6 +512,33 @@ def _bfs(n: int, obstacles: frozenset[Cell], start: Cell, goal: Cell) -> list[Ce
         for dx, dy in NEIGHBOURS:
             nxt = (x + dx, y + dy)
             if 0 <= nxt[0] < n and 0 <= nxt[1] < n and nxt not in obstacles and nxt not in seen:
+                seen.add(nxt)
+                parent[nxt] = cell
+                queue.append(nxt)
+    return None
+
+
+def _bfs3(
+    n: int, height: int, obstacles: frozenset[Cell], start: Cell, goal: Cell
+) -> list[Cell] | None:
+    """_bfs on an N×N×H stack (6-connected)."""
+    parent: dict[Cell, Cell] = {}
+    seen = {start}
+    queue = deque([start])
+    while queue:
+        cell = queue.popleft()
+        if cell == goal:
+            return _unwind(parent, start, goal)
+        x, y, z = cell
+        for dx, dy, dz in NEIGHBOURS_3D:
+            nxt = (x + dx, y + dy, z + dz)
+            if (
+                0 <= nxt[0] < n
+                and 0 <= nxt[1] < n
+                and 0 <= nxt[2] < height
+                and nxt not in obstacles
+                and nxt not in seen
+            ):
                 seen.add(nxt)
                 parent[nxt] = cell
                 queue.append(nxt)
@@ -427,9 +571,12 @@ def optimal_length(
 def path_actions(path: list[Cell], size: int | None = None, allow_wait: bool = False) -> list[int]:
     """The action indices (0 up, 1 down, 2 left, 3 right, 4 hover) that fly a cell path.
 
+    On a stack ((x, y, z) cells) the six moves of NEIGHBOURS_3D (4 ascend, 5 descend).
     A repeated cell (a hold) is the hover action when `allow_wait`, else the first move that
     leaves an N = `size` grid from that cell (ValueError when the cell is not at an edge).
     """
+    if path and len(path[0]) == 3:
+        return [NEIGHBOURS_3D.index(_offset(a, b)) for a, b in zip(path, path[1:])]
     actions = []
     for (x0, y0), (x1, y1) in zip(path, path[1:]):
         if (x0, y0) != (x1, y1):
@@ -449,6 +596,10 @@ def path_actions(path: list[Cell], size: int | None = None, allow_wait: bool = F
     return actions
 
 
+def _offset(a: Cell, b: Cell) -> Cell:
+    return tuple(q - p for p, q in zip(a, b))
+
+
 def dead_ends(grid: GridMap) -> list[Cell]:
     """Free cells with exactly one free neighbour (cul-de-sacs), other than start and goal."""
     return [
@@ -463,6 +614,8 @@ def dead_ends(grid: GridMap) -> list[Cell]:
 
 def parse_text(text: str, source: str = "<text>", name: str = "") -> GridMap:
     """Parse the ASCII format (`.` free, `#` obstacle, `S`, `G`; first line is the north row).
+
+    Lines holding only `---` separate the layers of a stack, bottom layer first (_parse_layers).
 
     Lines after the grid: `agent: sx,sy gx,gy` adds a drone (the multi-drone world) and
     `mover: x0,y0 x1,y1 ...` a moving obstacle (see check_route).
@@ -483,6 +636,13 @@ def parse_text(text: str, source: str = "<text>", name: str = "") -> GridMap:
                 f"{source}:{i}: expected an 'agent: ...' or 'mover: x0,y0 x1,y1 ...' line, "
                 f"got {line!r}"
             )
+    if any(ln.strip() == LAYER_SEPARATOR for ln in lines):
+        if extra:
+            i, line = extra[0]
+            raise ValueError(
+                f"{source}:{i}: movers and agent lines need a planar map, not a stack of layers"
+            )
+        return _parse_layers(lines, source, name)
     agent_lines = [(i, line) for i, line in extra if line.startswith(AGENT_PREFIX)]
     mover_lines = [(i, line) for i, line in extra if line.startswith(MOVER_LINE)]
     agents = [_parse_agent(line, f"{source}:{i}") for i, line in agent_lines]
@@ -529,6 +689,74 @@ def parse_text(text: str, source: str = "<text>", name: str = "") -> GridMap:
     if not agents:
         return grid
     return GridMap(n, grid.obstacles, start, goal, name, tuple(agents), movers)
+
+
+def _parse_layers(lines: list[str], source: str, name: str) -> GridMap:
+    """A stack of equal N×N layers, bottom first, between `---` lines; S and G once in the stack.
+
+    Errors name the file, line and column (where there is one) and the layer.
+    """
+    layers: list[list[tuple[int, str]]] = [[]]
+    seps = [0]
+    for i, line in enumerate(lines, 1):
+        if line.strip() == LAYER_SEPARATOR:
+            layers.append([])
+            seps.append(i)
+        else:
+            layers[-1].append((i, line))
+    for rows in layers:
+        while rows and not rows[0][1].strip():
+            rows.pop(0)
+        while rows and not rows[-1][1].strip():
+            rows.pop()
+    if len(layers) > MAX_HEIGHT:
+        raise ValueError(f"{source}: {len(layers)} layers exceed the maximum {MAX_HEIGHT}")
+    for z, rows in enumerate(layers):
+        if not rows:
+            raise ValueError(f"{source}:{max(seps[z], 1)}: layer {z} is empty")
+    first_line, first_row = layers[0][0]
+    n = len(first_row)
+    if len(layers[0]) != n:
+        raise ValueError(
+            f"{source}:{first_line}: layer 0 has {len(layers[0])} rows of {n} columns; "
+            "a layer must be square"
+        )
+    obstacles: set[Cell] = set()
+    found: dict[str, list[tuple[Cell, int, int, int]]] = {TEXT_START: [], TEXT_GOAL: []}
+    for z, rows in enumerate(layers):
+        if len(rows) != n:
+            raise ValueError(
+                f"{source}:{rows[0][0]}: layer {z} has {len(rows)} rows, expected {n} "
+                "(every layer is the same N×N square)"
+            )
+        for k, (i, line) in enumerate(rows):
+            if len(line) != n:
+                raise ValueError(
+                    f"{source}:{i}: layer {z}: row has {len(line)} columns, expected {n}"
+                )
+            y = n - 1 - k
+            for x, ch in enumerate(line):
+                if ch == TEXT_OBSTACLE:
+                    obstacles.add((x, y, z))
+                elif ch in found:
+                    found[ch].append(((x, y, z), z, i, x + 1))
+                elif ch != TEXT_FREE:
+                    raise ValueError(f"{source}:{i}:{x + 1}: layer {z}: unknown character {ch!r}")
+    for ch, hits in found.items():
+        if not hits:
+            raise ValueError(f"{source}: no '{ch}' cell in any of the {len(layers)} layers")
+        if len(hits) > 1:
+            (_, z1, l1, c1), (_, z2, l2, c2) = hits[0], hits[1]
+            raise ValueError(
+                f"{source}:{l2}:{c2}: layer {z2}: second '{ch}' "
+                f"(first in layer {z1}, line {l1}, column {c1})"
+            )
+    (start, *_), (goal, gz, gl, gc) = found[TEXT_START][0], found[TEXT_GOAL][0]
+    if _bfs3(n, len(layers), frozenset(obstacles), start, goal) is None:
+        raise ValueError(
+            f"{source}:{gl}:{gc}: layer {gz}: goal {goal} is not reachable from start {start}"
+        )
+    return _build(n, obstacles, start, goal, source, name, height=len(layers))
 
 
 def _parse_agent(line: str, where: str) -> tuple[Cell, Cell]:
@@ -628,9 +856,10 @@ def _build(
     source: str,
     name: str,
     movers: tuple[Route, ...] = (),
+    height: int = 0,
 ) -> GridMap:
     try:
-        return GridMap(n, frozenset(obstacles), start, goal, name, movers=movers)
+        return GridMap(n, frozenset(obstacles), start, goal, name, movers=movers, height=height)
     except ValueError as exc:
         raise ValueError(f"{source}: {exc}") from None
 
@@ -665,6 +894,7 @@ BUILTIN_DESCRIPTIONS = {
     "physics5": "5x5, 4 pillars, start (0,0), goal (4,4): small enough to train in physics",
     "random:N:DENSITY:SEED": "N x N with about DENSITY of the cells blocked, solvable, seeded",
     "random:N:DENSITY:SEED:MOVERS": "the same pillars plus MOVERS patrolling movers, solvable",
+    "random3d:N:H:DENSITY:SEED": "N x N x H layers: columns, beams and overhangs, solvable, seeded",
 }
 MAX_RANDOM_LEG = 3
 """A random mover patrols a walk of 1..MAX_RANDOM_LEG steps and back (routes of 2, 4 or 6 cells)."""
@@ -698,6 +928,59 @@ def random_map(
             grid = GridMap(n, obstacles, start, goal, f"random:{n}:{density:g}:{seed}")
             return random_movers(grid, movers, seed, max_tries) if movers else grid
     raise ValueError(f"no solvable {n}x{n} map with density {density} in {max_tries} tries")
+
+
+def random_map_3d(
+    n: int, height: int, density: float, seed: int, max_tries: int = 1000
+) -> GridMap:
+    """A solvable N×N×H stack with about `density` of the voxels blocked, seeded.
+
+    Start (0, 0, 0), goal (N-1, N-1, H-1). The obstacles are structures, not single voxels:
+    columns from the floor (random height), overhangs from the ceiling (random depth) and
+    horizontal beams of 2..N/2 cells along x or y in one layer; drawn until BFS solves the map.
+    """
+    if not 0.0 <= density < 0.9:
+        raise ValueError(f"random map density must be in [0, 0.9), got {density}")
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 2 <= n <= MAX_SIZE:
+        raise ValueError(f"map size must be an integer in [2, {MAX_SIZE}], got {n!r}")
+    if (
+        isinstance(height, bool)
+        or not isinstance(height, (int, np.integer))
+        or not 2 <= height <= MAX_HEIGHT
+    ):
+        raise ValueError(f"map height must be an integer in [2, {MAX_HEIGHT}], got {height!r}")
+    start, goal = (0, 0, 0), (n - 1, n - 1, height - 1)
+    rng = np.random.default_rng(seed)
+    room = 2 * (n - 1) + height - 1 + 1  # at least one path's cells stay free
+    target = min(int(round(density * n * n * height)), n * n * height - room)
+    for _ in range(max_tries):
+        blocked: set[Cell] = set()
+        while len(blocked) < target:
+            for voxel in _random_structure(rng, n, height):
+                if voxel not in (start, goal) and len(blocked) < target:
+                    blocked.add(voxel)
+        obstacles = frozenset(blocked)
+        if _bfs3(n, height, obstacles, start, goal) is not None:
+            name = f"random3d:{n}:{height}:{density:g}:{seed}"
+            return GridMap(n, obstacles, start, goal, name, height=height)
+    raise ValueError(
+        f"no solvable {n}x{n}x{height} map with density {density} in {max_tries} tries"
+    )
+
+
+def _random_structure(rng: np.random.Generator, n: int, height: int) -> list[Cell]:
+    """The voxels of one random column, overhang or beam (random3d maps)."""
+    x, y = (int(v) for v in rng.integers(n, size=2))
+    kind = float(rng.random())
+    if kind < 0.45:  # a column standing on the floor
+        return [(x, y, z) for z in range(int(rng.integers(1, height + 1)))]
+    if kind < 0.65:  # an overhang hanging from the ceiling
+        return [(x, y, z) for z in range(int(rng.integers(1, height)), height)]
+    z = int(rng.integers(height))
+    length = int(rng.integers(2, max(3, n // 2 + 1)))
+    if rng.random() < 0.5:
+        return [(x + k, y, z) for k in range(length) if x + k < n]
+    return [(x, y + k, z) for k in range(length) if y + k < n]
 
 
 def random_movers(grid: GridMap, count: int, seed: int, max_tries: int = 1000) -> GridMap:
@@ -756,6 +1039,8 @@ def load_map(
             grid = GridMap(10, frozenset(), (0, 0), (9, 9), "open10")
         elif text_spec.startswith("random:"):
             grid = _random_from_spec(text_spec)
+        elif text_spec.startswith("random3d:"):
+            grid = _random3d_from_spec(text_spec)
         else:
             grid = _load_file(Path(text_spec), start, goal)
     if start is not None or goal is not None:
@@ -781,6 +1066,21 @@ def _random_from_spec(spec: str) -> GridMap:
         raise ValueError(usage)
     try:
         return random_map(n, density, seed, movers=movers)
+    except ValueError as exc:
+        raise ValueError(f"{spec}: {exc}") from None
+
+
+def _random3d_from_spec(spec: str) -> GridMap:
+    parts = spec.split(":")
+    usage = f"random 3D map spec must be random3d:N:H:DENSITY:SEED, got {spec!r}"
+    if len(parts) != 5:
+        raise ValueError(usage)
+    try:
+        n, height, density, seed = int(parts[1]), int(parts[2]), float(parts[3]), int(parts[4])
+    except ValueError:
+        raise ValueError(usage) from None
+    try:
+        return random_map_3d(n, height, density, seed)
     except ValueError as exc:
         raise ValueError(f"{spec}: {exc}") from None
 

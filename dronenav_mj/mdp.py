@@ -10,12 +10,27 @@ from pathlib import Path
 import numpy as np
 from gymnasium import spaces
 
-from dronenav_mj.maps import HOVER, NEIGHBOURS, Cell, GridMap, _as_cell, mover_name, pillar_name
+from dronenav_mj.maps import (
+    HOVER,
+    NEIGHBOURS,
+    NEIGHBOURS_3D,
+    Cell,
+    GridMap,
+    _as_cell,
+    mover_name,
+    obstacle_name,
+    pillar_name,
+)
 
 UP, DOWN, LEFT, RIGHT = 0, 1, 2, 3
+ASCEND, DESCEND = 4, 5
+"""The vertical moves of a stack of layers (3D maps); there is no hover there."""
 ACTION_NAMES = ("up", "down", "left", "right", "hover")
+ACTION_NAMES_3D = ("up", "down", "left", "right", "ascend", "descend")
 MOVES: tuple[Cell, ...] = NEIGHBOURS
 """Cell offset (dx, dy) of each move action, indexed by action (HOVER = 4 stays put)."""
+MOVES_3D: tuple[Cell, ...] = NEIGHBOURS_3D
+"""Cell offset (dx, dy, dz) of each of the six actions of a 3D map."""
 PERPENDICULAR: tuple[tuple[int, int], ...] = ((LEFT, RIGHT), (LEFT, RIGHT), (UP, DOWN), (UP, DOWN))
 """The two moves a slip can turn each move into."""
 
@@ -28,14 +43,24 @@ OBS_MODES = ("paper", "relative", "patch")
 DEFAULT_PATCH = 5
 
 
-def n_actions(allow_wait: bool = False) -> int:
-    """4 moves, plus the hover action (id 4) when `allow_wait`."""
+def n_actions(allow_wait: bool = False, layers: bool = False) -> int:
+    """4 moves, plus the hover action (id 4) when `allow_wait`; 6 moves on a 3D map (`layers`)."""
+    if layers:
+        return 6
     return 5 if allow_wait else 4
 
 
-def action_space(allow_wait: bool = False) -> spaces.Discrete:
-    """Discrete(4): 0 up (+y), 1 down (-y), 2 left (-x), 3 right (+x); Discrete(5) adds 4 hover."""
-    return spaces.Discrete(n_actions(allow_wait))
+def action_space(allow_wait: bool = False, layers: bool = False) -> spaces.Discrete:
+    """Discrete(4): 0 up (+y), 1 down (-y), 2 left (-x), 3 right (+x); Discrete(5) adds 4 hover.
+
+    On a 3D map (`layers`) Discrete(6): 4 ascend (+z), 5 descend (-z).
+    """
+    return spaces.Discrete(n_actions(allow_wait, layers))
+
+
+def action_names(grid: GridMap) -> tuple[str, ...]:
+    """The names of the action ids on a map (ACTION_NAMES, or ACTION_NAMES_3D on a stack)."""
+    return ACTION_NAMES_3D if grid.height else ACTION_NAMES
 
 
 def check_action(action: object, count: int = 4) -> int:
@@ -123,12 +148,25 @@ def outcome_reward(cfg: RewardConfig, outcome: str) -> float:
 
 
 def manhattan(a: Cell, b: Cell) -> int:
-    """4-connected distance between two cells, ignoring obstacles."""
+    """4-connected (on a stack: 6-connected, 3D) distance between two cells, ignoring obstacles."""
+    if len(a) == 3:
+        return abs(a[0] - b[0]) + abs(a[1] - b[1]) + abs(a[2] - b[2])
     return abs(a[0] - b[0]) + abs(a[1] - b[1])
 
 
 def grid_transition(grid: GridMap, cell: Cell, action: int, goal: Cell) -> tuple[str, Cell]:
-    """The outcome of a move (not hover) on a map without movers, and the cell it leads to."""
+    """The outcome of a move (not hover) on a map without movers, and the cell it leads to.
+
+    On a stack a move below the bottom layer or above the top one is off the grid too.
+    """
+    if grid.height:
+        dx, dy, dz = MOVES_3D[action]
+        nxt = (cell[0] + dx, cell[1] + dy, cell[2] + dz)
+        if not grid.in_bounds(nxt):
+            return OFF_GRID, cell
+        if nxt in grid.obstacles:
+            return COLLISION, nxt
+        return (GOAL if nxt == goal else MOVE), nxt
     dx, dy = MOVES[action]
     nxt = (cell[0] + dx, cell[1] + dy)
     if not (0 <= nxt[0] < grid.size and 0 <= nxt[1] < grid.size):
@@ -151,7 +189,7 @@ def transition(
     """
     if not grid.movers and action != HOVER:
         outcome, nxt = grid_transition(grid, cell, action, goal)
-        return outcome, nxt, pillar_name(nxt) if outcome == COLLISION else None
+        return outcome, nxt, obstacle_name(grid, nxt) if outcome == COLLISION else None
     if action == HOVER:
         nxt, off = cell, False
     else:
@@ -215,9 +253,16 @@ def check_obs_mode(mode: str, patch_size: int = DEFAULT_PATCH) -> None:
         raise ValueError(f"patch_size must be an odd integer ≥ 3, got {patch_size!r}")
 
 
-def obs_size(mode: str, patch_size: int = DEFAULT_PATCH, movers: bool = False) -> int:
-    """Length of the observation vector of a mode (a mover map adds the phase, and in `patch` mode a mover channel)."""
+def obs_size(
+    mode: str, patch_size: int = DEFAULT_PATCH, movers: bool = False, layers: bool = False
+) -> int:
+    """Length of the observation vector of a mode (a mover map adds the phase, and in `patch` mode a mover channel).
+
+    On a 3D map (`layers`): paper 5, relative 12, patch 12 + 3·k² (k×k over three layers).
+    """
     check_obs_mode(mode, patch_size)
+    if layers:
+        return {"paper": 5, "relative": 12, "patch": 12 + 3 * patch_size * patch_size}[mode]
     size = {"paper": 4, "relative": 8, "patch": 8 + patch_size * patch_size}[mode]
     if movers:
         size += 1 + (patch_size * patch_size if mode == "patch" else 0)
@@ -225,10 +270,11 @@ def obs_size(mode: str, patch_size: int = DEFAULT_PATCH, movers: bool = False) -
 
 
 def observation_space(
-    mode: str, patch_size: int = DEFAULT_PATCH, movers: bool = False
+    mode: str, patch_size: int = DEFAULT_PATCH, movers: bool = False, layers: bool = False
 ) -> spaces.Box:
     """Box(-1, 1, (obs_size,), float32)."""
-    return spaces.Box(-1.0, 1.0, (obs_size(mode, patch_size, movers),), dtype=np.float32)
+    size = obs_size(mode, patch_size, movers, layers)
+    return spaces.Box(-1.0, 1.0, (size,), dtype=np.float32)
 
 
 def observe_cell(
@@ -243,8 +289,11 @@ def observe_cell(
 
     On a mover map the movers' cells at step t count as occupied in `paper`'s o bit and in the
     blocked bits, `patch` appends a k×k mover channel after the occupancy patch, and every mode
-    ends with the phase (t mod L)/L, so that (cell, phase) is the Markov state.
+    ends with the phase (t mod L)/L, so that (cell, phase) is the Markov state. A stack's
+    cells are observed by observe_voxel.
     """
+    if grid.height:
+        return observe_voxel(grid, cell, goal, mode, patch_size)
     n1 = grid.size - 1
     x, y = cell
     gx, gy = goal
@@ -274,34 +323,101 @@ def observe_cell(
     return np.asarray(vec, dtype=np.float32)
 
 
+def observe_voxel(
+    grid: GridMap, cell: Cell, goal: Cell, mode: str, patch_size: int = DEFAULT_PATCH
+) -> np.ndarray:
+    """The observation of the drone at the centre of cell (x, y, z) of a stack (docs/design.md §2).
+
+    `paper`: [x/(N−1), y/(N−1), z/(H−1), d/d_max, o], d the 3D Manhattan distance, d_max =
+    2(N−1) + (H−1), o = 1 when one of the six neighbours is an obstacle. `relative`: the position,
+    the goal offset (gx−x, gy−y)/(N−1), (gz−z)/(H−1) and six blocked bits (obstacle or off the
+    stack) in action order. `patch`: `relative`, then the k×k occupancy of the layers z−1, z, z+1
+    (bottom first, each north row first; off the stack blocked).
+    """
+    n1, h1 = grid.size - 1, grid.height - 1
+    x, y, z = cell
+    gx, gy, gz = goal
+    around = [(x + dx, y + dy, z + dz) for dx, dy, dz in MOVES_3D]
+    if mode == "paper":
+        near = any(c in grid.obstacles for c in around)
+        d = manhattan(cell, goal) / (2 * n1 + h1)
+        return np.asarray([x / n1, y / n1, z / h1, d, float(near)], dtype=np.float32)
+    vec = [x / n1, y / n1, z / h1, (gx - x) / n1, (gy - y) / n1, (gz - z) / h1]
+    vec += [float(not grid.is_free(c)) for c in around]
+    if mode == "patch":
+        r = patch_size // 2
+        vec += [
+            float(not grid.is_free((px, py, pz)))
+            for pz in (z - 1, z, z + 1)
+            for py in range(y + r, y - r - 1, -1)
+            for px in range(x - r, x + r + 1)
+        ]
+    return np.asarray(vec, dtype=np.float32)
+
+
 def observation_table(
     grid: GridMap, goal: Cell, mode: str, patch_size: int = DEFAULT_PATCH, t: int = 0
 ) -> np.ndarray:
-    """Observations of every cell for one goal at step t, indexed [y, x] (the grid world's fast path)."""
-    size = obs_size(mode, patch_size, bool(grid.movers))
-    table = np.zeros((grid.size, grid.size, size), dtype=np.float32)
-    for y in range(grid.size):
-        for x in range(grid.size):
-            table[y, x] = observe_cell(grid, (x, y), goal, mode, patch_size, t)
+    """Observations of every cell for one goal at step t, indexed [y, x] (the grid world's fast path).
+
+    A stack's table is indexed [z, y, x] (`table[cell[::-1]]` on either).
+    """
+    size = obs_size(mode, patch_size, bool(grid.movers), bool(grid.height))
+    layers = (grid.height,) if grid.height else ()
+    table = np.zeros((*layers, grid.size, grid.size, size), dtype=np.float32)
+    for cell in grid.cells():
+        table[cell[::-1]] = observe_cell(grid, cell, goal, mode, patch_size, t)
     return table
 
 
-def set_position(obs: np.ndarray, mode: str, x: float, y: float, goal: Cell, n: int) -> None:
-    """Overwrite the position terms of a cell observation with a continuous position (cell units)."""
+def set_position(
+    obs: np.ndarray,
+    mode: str,
+    x: float,
+    y: float,
+    goal: Cell,
+    n: int,
+    z: float | None = None,
+    height: int = 0,
+) -> None:
+    """Overwrite the position terms of a cell observation with a continuous position (cell units).
+
+    On a stack (`height` layers) `z` is the layer coordinate and the terms are those of
+    observe_voxel.
+    """
     n1 = n - 1
     obs[0] = min(max(x / n1, 0.0), 1.0)
     obs[1] = min(max(y / n1, 0.0), 1.0)
+    if height:
+        h1 = height - 1
+        obs[2] = min(max(z / h1, 0.0), 1.0)
+        if mode != "paper":
+            obs[3] = min(max((goal[0] - x) / n1, -1.0), 1.0)
+            obs[4] = min(max((goal[1] - y) / n1, -1.0), 1.0)
+            obs[5] = min(max((goal[2] - z) / h1, -1.0), 1.0)
+        return
     if mode != "paper":
         obs[2] = min(max((goal[0] - x) / n1, -1.0), 1.0)
         obs[3] = min(max((goal[1] - y) / n1, -1.0), 1.0)
 
 
-def obs_scale(mode: str, n: int, patch_size: int = DEFAULT_PATCH, period: int = 0) -> np.ndarray:
+def obs_scale(
+    mode: str, n: int, patch_size: int = DEFAULT_PATCH, period: int = 0, height: int = 0
+) -> np.ndarray:
     """Per-component factors that turn an observation into the integers of its cell features.
 
     `period` is L of a mover map (its phase feature times L is t mod L); 0 for a static map.
+    `height` is H of a stack of layers (0 for a planar map).
     """
     n1 = n - 1
+    if height:
+        h1 = height - 1
+        if mode == "paper":
+            return np.array([n1, n1, h1, 2 * n1 + h1, 1], dtype=np.float64)
+        scale = [n1, n1, h1, n1, n1, h1] + [1] * 6
+        if mode == "patch":
+            scale += [1] * (3 * patch_size * patch_size)
+        return np.array(scale, dtype=np.float64)
     if mode == "paper":
         scale = [n1, n1, 2 * n1, 1]
     else:
@@ -377,13 +493,20 @@ class NavTask:
         self.slip = check_slip(slip)
         if not isinstance(allow_wait, bool):
             raise ValueError(f"allow_wait must be true or false, got {allow_wait!r}")
+        layers = bool(self.grid.height)
+        if layers and allow_wait:
+            raise ValueError("allow_wait (hover) is for planar maps; a 3D map has six moves")
+        if layers and self.slip:
+            raise ValueError(f"slip is for planar maps; a 3D map has none (got slip={slip!r})")
         self.allow_wait = allow_wait
-        self.n_actions = n_actions(allow_wait)
-        self.action_space = action_space(allow_wait)
+        self.n_actions = n_actions(allow_wait, layers)
+        self.action_space = action_space(allow_wait, layers)
         self.has_movers = bool(self.grid.movers)
         self.period = self.grid.period
-        self.observation_space = observation_space(obs_mode, patch_size, self.has_movers)
-        self.obs_scale = obs_scale(obs_mode, n, patch_size, self.period if self.has_movers else 0)
+        self.observation_space = observation_space(obs_mode, patch_size, self.has_movers, layers)
+        self.obs_scale = obs_scale(
+            obs_mode, n, patch_size, self.period if self.has_movers else 0, self.grid.height
+        )
         self._component = sorted(self.grid.reachable_from(self.grid.start))
         self._tables: dict[Cell, np.ndarray] = {}
 
@@ -391,7 +514,7 @@ class NavTask:
         """The observation of `cell` at step t (a fresh array)."""
         if self.has_movers:
             return observe_cell(self.grid, cell, goal, self.obs_mode, self.patch_size, t)
-        return self.table(goal)[cell[1], cell[0]].copy()
+        return self.table(goal)[cell[::-1]].copy()
 
     def executed_action(self, action: int, rng: np.random.Generator) -> tuple[int, bool]:
         """The move executed for `action` and whether it slipped; draws from rng only if slip > 0."""
@@ -422,8 +545,9 @@ class NavTask:
             start, goal = self._random_pair(rng)
         else:
             start, goal = self.grid.start, self.grid.goal
-        start = _as_cell(options.get("start", start), "reset option start")
-        goal = _as_cell(options.get("goal", goal), "reset option goal")
+        dims = self.grid.dims
+        start = _as_cell(options.get("start", start), "reset option start", dims)
+        goal = _as_cell(options.get("goal", goal), "reset option goal", dims)
         if "start" in options or "goal" in options:
             self.grid.check_pair(start, goal)
         return start, goal
