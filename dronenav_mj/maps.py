@@ -303,8 +303,10 @@ class GridMap:
     def drawing_layers(self) -> str:
         """A stack's layers top first, each under a `layer z` heading (what `maps show` prints)."""
         blocks = [
-            f"layer {z}" + (" (top)" if z == self.height - 1 else " (bottom)" if z == 0 else "")
-            + "\n" + "\n".join(self._layer_rows(z))
+            f"layer {z}"
+            + (" (top)" if z == self.height - 1 else " (bottom)" if z == 0 else "")
+            + "\n"
+            + "\n".join(self._layer_rows(z))
             for z in range(self.height - 1, -1, -1)
         ]
         return "\n".join(blocks) + "\n"
@@ -499,8 +501,9 @@ def bfs_path(
 def _bfs(
     n: int, obstacles: frozenset[Cell], start: Cell, goal: Cell, height: int = 0
 ) -> list[Cell] | None:
-    if height:
-        return _bfs3(n, height, obstacles, start, goal)
+    """BFS on the N×N grid, or on the N×N×H stack when `height` (6-connected)."""
+    moves = NEIGHBOURS_3D if height else NEIGHBOURS
+    limits = (n, n, height) if height else (n, n)
     parent: dict[Cell, Cell] = {}
     seen = {start}
     queue = deque([start])
@@ -508,37 +511,11 @@ def _bfs(
         cell = queue.popleft()
         if cell == goal:
             return _unwind(parent, start, goal)
-        x, y = cell
-        for dx, dy in NEIGHBOURS:
-            nxt = (x + dx, y + dy)
-            if 0 <= nxt[0] < n and 0 <= nxt[1] < n and nxt not in obstacles and nxt not in seen:
-                seen.add(nxt)
-                parent[nxt] = cell
-                queue.append(nxt)
-    return None
-
-
-def _bfs3(
-    n: int, height: int, obstacles: frozenset[Cell], start: Cell, goal: Cell
-) -> list[Cell] | None:
-    """_bfs on an N×N×H stack (6-connected)."""
-    parent: dict[Cell, Cell] = {}
-    seen = {start}
-    queue = deque([start])
-    while queue:
-        cell = queue.popleft()
-        if cell == goal:
-            return _unwind(parent, start, goal)
-        x, y, z = cell
-        for dx, dy, dz in NEIGHBOURS_3D:
-            nxt = (x + dx, y + dy, z + dz)
-            if (
-                0 <= nxt[0] < n
-                and 0 <= nxt[1] < n
-                and 0 <= nxt[2] < height
-                and nxt not in obstacles
-                and nxt not in seen
-            ):
+        for step in moves:
+            nxt = tuple(c + d for c, d in zip(cell, step))
+            if nxt in seen or nxt in obstacles:
+                continue
+            if all(0 <= v < lim for v, lim in zip(nxt, limits)):
                 seen.add(nxt)
                 parent[nxt] = cell
                 queue.append(nxt)
@@ -752,7 +729,7 @@ def _parse_layers(lines: list[str], source: str, name: str) -> GridMap:
                 f"(first in layer {z1}, line {l1}, column {c1})"
             )
     (start, *_), (goal, gz, gl, gc) = found[TEXT_START][0], found[TEXT_GOAL][0]
-    if _bfs3(n, len(layers), frozenset(obstacles), start, goal) is None:
+    if _bfs(n, frozenset(obstacles), start, goal, len(layers)) is None:
         raise ValueError(
             f"{source}:{gl}:{gc}: layer {gz}: goal {goal} is not reachable from start {start}"
         )
@@ -930,9 +907,7 @@ def random_map(
     raise ValueError(f"no solvable {n}x{n} map with density {density} in {max_tries} tries")
 
 
-def random_map_3d(
-    n: int, height: int, density: float, seed: int, max_tries: int = 1000
-) -> GridMap:
+def random_map_3d(n: int, height: int, density: float, seed: int, max_tries: int = 1000) -> GridMap:
     """A solvable N×N×H stack with about `density` of the voxels blocked, seeded.
 
     Start (0, 0, 0), goal (N-1, N-1, H-1). The obstacles are structures, not single voxels:
@@ -960,7 +935,7 @@ def random_map_3d(
                 if voxel not in (start, goal) and len(blocked) < target:
                     blocked.add(voxel)
         obstacles = frozenset(blocked)
-        if _bfs3(n, height, obstacles, start, goal) is not None:
+        if _bfs(n, obstacles, start, goal, height) is not None:
             name = f"random3d:{n}:{height}:{density:g}:{seed}"
             return GridMap(n, obstacles, start, goal, name, height=height)
     raise ValueError(

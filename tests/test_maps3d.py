@@ -82,9 +82,7 @@ def test_random3d_draws_structures_not_single_voxels():
     assert abs(len(grid.obstacles) - 0.25 * 500) <= 1
     occ = grid.occupancy()  # [z, y, x]
     columns = sum(bool(occ[:2, y, x].all()) for y in range(10) for x in range(10))
-    overhangs = sum(
-        bool(occ[4, y, x] and not occ[0, y, x]) for y in range(10) for x in range(10)
-    )
+    overhangs = sum(bool(occ[4, y, x] and not occ[0, y, x]) for y in range(10) for x in range(10))
     beams = sum(
         bool(occ[z, y, x] and occ[z, y, x + 1])
         for z in range(1, 4)
