@@ -32,11 +32,11 @@ from dronenav_mj.envs.multi_core import (
     MultiDroneEnv,
     MultiTask,
 )
-from dronenav_mj.envs.physics import CONTROL_SUBSTEPS, MAX_TILT_DEG, SETTLE_POSITION, SETTLE_SPEED
 from dronenav_mj.mapf import HOVER
 from dronenav_mj.maps import Cell, GridMap
 from dronenav_mj.sim.control import ControlGains, QuadController
 from dronenav_mj.sim.multi_scene import build_multi_scene
+from dronenav_mj.sim.rules import CONTROL_SUBSTEPS, MAX_TILT_DEG, SETTLE_POSITION, SETTLE_SPEED
 from dronenav_mj.sim.scene import FLOOR, SceneConfig, cell_centre
 
 _WARNING_IDS = range(int(mujoco.mjtWarning.mjNWARNING))

@@ -58,7 +58,6 @@ the random-pair sampler redraw excluded pairs, so those streams then differ.)
 from __future__ import annotations
 
 import copy
-import math
 import os
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -71,14 +70,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from dronenav_mj import mdp
-from dronenav_mj.envs.physics import (
-    CLEARANCE_WINDOW,
-    GUST_TIME,
-    MAX_TILT_DEG,
-    SETTLE_POSITION,
-    SETTLE_SPEED,
-    _check_scalar,
-)
+from dronenav_mj.envs.physics import check_gains
 from dronenav_mj.envs.vector_info import (
     check_actions,
     generator_from_state,
@@ -88,13 +80,15 @@ from dronenav_mj.envs.vector_info import (
     snapshot,
 )
 from dronenav_mj.maps import Cell, GridMap, mover_name
-from dronenav_mj.sim.airframe import DEFAULT_AIRFRAME, get_airframe
+from dronenav_mj.sim import rules
+from dronenav_mj.sim.airframe import get_airframe
 from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.batch_scene import MAX_WORLDS, BatchScene, build_batch_scene
 from dronenav_mj.sim.control import ControlGains
 from dronenav_mj.sim.estimate import filter_gain
 from dronenav_mj.sim.movers import MOVER_TIME, min_ticks, smoothstep
-from dronenav_mj.sim.scene import cell_centre, flight_config
+from dronenav_mj.sim.rules import DISTURBANCES, Flight, PhysicsParams
+from dronenav_mj.sim.scene import cell_centre
 
 DEFAULT_WORLDS_PER_MODEL = 8
 """mj_step's cost per drone grows with the worlds in a model (site transmissions are O(nu·nv)),
@@ -157,22 +151,22 @@ class QuadNavVectorEnv(VectorEnv):
         start: Cell | None = None,
         goal: Cell | None = None,
         *,
-        cell_size: float | None = None,
-        altitude: float | None = None,
-        max_action_time: float = 2.0,
-        wind: float = 0.0,
-        gust: float = 0.0,
-        mass_jitter: float = 0.0,
-        sensor_noise: float = 0.0,
+        cell_size: float | None = PhysicsParams.cell_size,
+        altitude: float | None = PhysicsParams.altitude,
+        max_action_time: float = PhysicsParams.max_action_time,
+        wind: float = PhysicsParams.wind,
+        gust: float = PhysicsParams.gust,
+        mass_jitter: float = PhysicsParams.mass_jitter,
+        sensor_noise: float = PhysicsParams.sensor_noise,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         exclude_pairs: list[tuple[Cell, Cell]] | None = None,
         gains: ControlGains | None = None,
-        airframe: str = DEFAULT_AIRFRAME,
-        physics_hz: int = 500,
-        control_hz: int = 100,
-        drag_xy: float = 0.0,
-        drag_z: float = 0.0,
-        ground_effect: bool = False,
+        airframe: str = PhysicsParams.airframe,
+        physics_hz: int = PhysicsParams.physics_hz,
+        control_hz: int = PhysicsParams.control_hz,
+        drag_xy: float = PhysicsParams.drag_xy,
+        drag_z: float = PhysicsParams.drag_z,
+        ground_effect: bool = PhysicsParams.ground_effect,
         worlds_per_model: int = DEFAULT_WORLDS_PER_MODEL,
         threads: int | None = None,
         render_mode: str | None = None,
@@ -190,18 +184,24 @@ class QuadNavVectorEnv(VectorEnv):
         if render_mode is not None:
             raise ValueError("QuadNavVectorEnv does not render; use QuadNavEnv for frames")
         self.autoreset_mode = parse_autoreset_mode(autoreset_mode)
-        self.wind = _check_scalar("wind", wind)
-        self.gust = _check_scalar("gust", gust)
-        self.mass_jitter = _check_scalar("mass_jitter", mass_jitter, upper=1.0)
-        self.sensor_noise = _check_scalar("sensor_noise", sensor_noise)
-        self.max_action_time = _check_scalar("max_action_time", max_action_time)
-        self.drag_xy = _check_scalar("drag_xy", drag_xy)
-        self.drag_z = _check_scalar("drag_z", drag_z)
-        if not isinstance(ground_effect, bool):
-            raise ValueError(f"ground_effect must be true or false, got {ground_effect!r}")
-        self.ground_effect = ground_effect
-        if gains is not None and not isinstance(gains, ControlGains):
-            raise ValueError(f"gains must be a ControlGains, got {type(gains).__name__}")
+        self.params = p = PhysicsParams(
+            wind,
+            gust,
+            mass_jitter,
+            sensor_noise,
+            max_action_time,
+            cell_size,
+            altitude,
+            airframe,
+            physics_hz,
+            control_hz,
+            drag_xy,
+            drag_z,
+            ground_effect,
+        )
+        for name in DISTURBANCES:
+            setattr(self, name, getattr(p, name))
+        check_gains(gains)
         self.task = mdp.NavTask(
             map,
             obs_mode,
@@ -237,7 +237,7 @@ class QuadNavVectorEnv(VectorEnv):
         self.threads = min(int(threads), n_models)
         self._pool = ThreadPoolExecutor(self.threads - 1) if self.threads > 1 else None
         """Worker threads stepping models beside the main thread (mj_step releases the GIL)."""
-        cfg, self.substeps = flight_config(airframe, cell_size, altitude, physics_hz, control_hz)
+        cfg, self.substeps = p.scene_config()
         self.airframe = cfg.airframe
         self._rotor_radius = get_airframe(cfg.airframe).rotor_radius
         self.physics_hz, self.control_hz = int(physics_hz), int(control_hz)
@@ -249,12 +249,7 @@ class QuadNavVectorEnv(VectorEnv):
         self._models = [self.scene.model] + [copy.deepcopy(model) for _ in range(n_models - 1)]
         self._slots = [_Slots(m, k, self.scene.movers) for m in self._models]
         self.control_dt = self.substeps * model.opt.timestep
-        if self.max_action_time < self.control_dt:
-            raise ValueError(
-                f"max_action_time must be at least one controller tick ({self.control_dt} s), "
-                f"got {max_action_time!r}"
-            )
-        self.max_ticks = max(1, round(self.max_action_time / self.control_dt))
+        self.max_ticks = rules.max_ticks(p, self.control_dt)
         self._min_ticks = min_ticks(self.grid, self.max_action_time, self.control_dt)
         self._mover_geoms = frozenset(
             self.scene.single.model.geom(mover_name(i)).id for i in range(len(self.grid.movers))
@@ -275,11 +270,10 @@ class QuadNavVectorEnv(VectorEnv):
         park = self._hover_qpos.copy()
         park[:3] = (*cell_centre(self.grid.start, self.cell_size), self.altitude)
         self._park_qpos = park
-        self._pillar_radius = float(cfg.pillar_radius)  # type: ignore[arg-type]
-        self._pillar_xy = {
-            cell: cell_centre(cell, self.cell_size) for cell in single.pillar_cells.values()
-        }
-        self._near_pillars: dict[Cell, np.ndarray] = {}
+        self._pillars = rules.Pillars(
+            {c: cell_centre(c, self.cell_size) for c in single.pillar_cells.values()},
+            cfg.pillar_radius,  # type: ignore[arg-type]
+        )
         s = self._slots[0].qpos.shape[0] * n_models
         self._qbuf = np.empty((s, 7))
         self._vbuf = np.empty((s, 6))
@@ -452,27 +446,22 @@ class QuadNavVectorEnv(VectorEnv):
             self._cells[i], self._goals[i] = cell, goal
             self._steps[i] = 0
             self._physics_steps[i] = 0
-            # QuadNavEnv._draw_episode: the same draws in the same order
-            if self.mass_jitter:
-                u = rng.uniform(-self.mass_jitter, self.mass_jitter, size=2)
-                self._mass[i] = self._mass0 * (1.0 + u[0])
-                self._inertia[i] = self._inertia0 * (1.0 + u[1])
-            if self.wind:
-                angle = rng.uniform(0.0, 2.0 * math.pi)
-                self._wind[i] = (self.wind * math.cos(angle), self.wind * math.sin(angle))
-            if self.gust:
-                self._gust[i] = rng.normal(0.0, self.gust, size=2).tolist()
-            # QuadNavEnv._place: hover at the cell centre, everything else zero
+            draws = rules.draw_episode(rng, self.params)
+            if draws.mass_scale is not None:
+                self._mass[i] = self._mass0 * draws.mass_scale
+                self._inertia[i] = self._inertia0 * draws.inertia_scale
+            if draws.wind_xy is not None:
+                self._wind[i] = draws.wind_xy
+            if draws.gust_xy is not None:
+                self._gust[i] = draws.gust_xy
+            # hover at the cell centre, everything else zero
             q = self._hover_qpos.copy()
             q[:3] = (*cell_centre(cell, self.cell_size), self.altitude)
             self._qpos[i] = q
             self._qvel[i] = 0.0
             self._warm[i] = 0.0
             self._integral[i] = 0.0
-            pos = q[:3].tolist()
-            if self.sensor_noise:
-                noise = rng.normal(0.0, self.sensor_noise, size=3).tolist()
-                pos = [pos[0] + noise[0], pos[1] + noise[1], pos[2] + noise[2]]
+            pos = rules.measure(rng, self.sensor_noise, q[:3].tolist())
             self._estimate[i] = pos
             rows.append(self._observe(i, cell, pos))
         self._probe_contacts(idx)
@@ -565,62 +554,55 @@ class QuadNavVectorEnv(VectorEnv):
             # the slip is the step's first draw from the copy's generator, as in QuadNavEnv
             act, slipped = self.task.executed_action(act, self._rngs[i])  # type: ignore[arg-type]
             slips.append(slipped)
-            dx, dy = mdp.MOVES[act] if act != mdp.HOVER else (0, 0)
-            nxt = (before[0] + dx, before[1] + dy)
-            hold[j] = not self.grid.in_bounds(nxt)
-            targets.append(before if hold[j] else nxt)
-            tx, ty = cell_centre(targets[-1], self.cell_size)
-            target[j] = (tx, ty, self.altitude)
+            cell, hold[j] = rules.flight_target(before, act, self.grid)
+            targets.append(cell)
+            target[j] = (*cell_centre(cell, self.cell_size), self.altitude)
             befores.append(before)
         flight = self._fly(fly, target, hold)
         self._physics_steps[fly] += flight["ticks"] * self.substeps
         sim_time = self._sim_time(self._physics_steps[fly])
-        cfg = self.task.reward
+        cfg, single = self.task.reward, self.scene.single
         for j, i in enumerate(fly.tolist()):
-            before, off_grid, goal = befores[j], bool(hold[j]), self._goals[i]
-            unstable = bool(flight["unstable"][j])
-            pos = flight["pos"][j].tolist()
-            other = int(flight["other"][j])
-            collision_with = None
-            # QuadNavEnv._outcome
-            if unstable:
-                outcome, after = (mdp.OFF_GRID if off_grid else mdp.MOVE), before
-            elif other >= 0:
-                collision_with = self.scene.single.geom_name(other)
-                pillar = self.scene.single.pillar_cells.get(other)
-                outcome, after = mdp.COLLISION, pillar or self._nearest_cell(pos)
-                if other in self._mover_geoms:  # QuadNavEnv: a mover hit reports the target
-                    after = targets[j]
-            elif off_grid:
-                outcome, after = mdp.OFF_GRID, before
-            else:
-                after = self._nearest_cell(pos)
-                outcome = mdp.GOAL if flight["settled"][j] and after == goal else mdp.MOVE
+            before, goal = befores[j], self._goals[i]
+            ticks, other = int(flight["ticks"][j]), int(flight["other"][j])
+            xy = flight["xy"][j, : ticks + 1]
+            pos = tuple(flight["pos"][j].tolist())
+            done = Flight(
+                ticks=ticks,
+                settled=bool(flight["settled"][j]),
+                other=other if other >= 0 else None,
+                unstable=bool(flight["unstable"][j]),
+                position=pos,  # type: ignore[arg-type]
+                measured=tuple(flight["measured"][j].tolist()),  # type: ignore[arg-type]
+                tracking_error=rules.tracking_error(target[j].tolist(), pos),
+                min_clearance=self._pillars.clearance(before, xy[:, 0], xy[:, 1]),
+            )
+            outcome, after = rules.flight_outcome(
+                done,
+                before,
+                targets[j],
+                goal,
+                bool(hold[j]),
+                single.pillar_cells,
+                self._mover_geoms,
+                self.cell_size,
+                self.grid.size,
+            )
             r, term, step_info = mdp.step_reward_and_info(
                 cfg, outcome, before, after, goal, slips[j]
             )
-            if outcome != mdp.COLLISION and not unstable:
+            if outcome != mdp.COLLISION and not done.unstable:
                 self._cells[i] = after
             self._steps[i] += 1
             timeout = not term and self._steps[i] >= self.max_episode_steps
-            reward[i], terminated[i], truncated[i] = r, term, timeout or unstable
-            pillar_hit = outcome == mdp.COLLISION and (
-                after in self.grid.obstacles or other in self._mover_geoms
+            reward[i], terminated[i], truncated[i] = r, term, timeout or done.unstable
+            measured = rules.reported_position(
+                done, outcome, after, self.grid.obstacles, self._mover_geoms
             )
-            measured = None if unstable or pillar_hit else flight["measured"][j].tolist()
             obs[i] = self._observe(i, after, measured)
-            tx, ty, tz = target[j].tolist()
-            px, py, pz = pos
-            ticks = int(flight["ticks"][j])
             row = {
                 **step_info,
-                "physics_steps": ticks * self.substeps,
-                "action_time": ticks * self.control_dt,
-                "tracking_error": math.sqrt((tx - px) ** 2 + (ty - py) ** 2 + (tz - pz) ** 2),
-                "settled": bool(flight["settled"][j]),
-                "min_clearance": self._clearance(before, flight["xy"][j, : ticks + 1]),
-                "unstable": unstable,
-                "collision_with": collision_with,
+                **rules.flight_info(done, self.substeps, self.control_dt, single.geom_name),
             }
             for key in STEP_KEYS:
                 values[key][i] = row[key]
@@ -636,20 +618,16 @@ class QuadNavVectorEnv(VectorEnv):
         n0 = copies.size
         t_max = self.max_ticks
         k = self.worlds_per_model
-        # draws per copy in QuadNavEnv._fly's order: sensor noise, then gust increments
+        # each copy's draws from its own generator, in rules.draw_flight's order
+        draws = [
+            rules.draw_flight(self._rngs[i], self.params, self.control_dt, t_max)  # type: ignore[arg-type]
+            for i in copies.tolist()
+        ]
         noise = gusts = None
         if self.sensor_noise:
-            noise = np.empty((n0, t_max + 1, 3))
+            noise = np.array([d[0] for d in draws]).reshape(n0, t_max + 1, 3)
         if self.gust:
-            gusts = np.empty((n0, t_max, 2))
-            g_scale = self.gust * math.sqrt(2.0 * self.control_dt / GUST_TIME)
-        for j, i in enumerate(copies.tolist()):
-            rng = self._rngs[i]
-            assert rng is not None
-            if noise is not None:
-                noise[j] = rng.normal(0.0, self.sensor_noise, size=(t_max + 1, 3))
-            if gusts is not None:
-                gusts[j] = rng.normal(0.0, g_scale, size=(t_max, 2))
+            gusts = np.array([d[1] for d in draws]).reshape(n0, t_max, 2)
         # working arrays indexed by slot; slot p flies copy copies[orig[p]]
         work = {
             "orig": np.arange(n0),
@@ -686,9 +664,9 @@ class QuadNavVectorEnv(VectorEnv):
         self._load(copies)
         # a bad state or a model warning stops a copy as unstable before it is stepped again
         broken = _bad_rows(self._qpos[copies], self._qvel[copies])
-        settle_p2, settle_v2 = SETTLE_POSITION**2, SETTLE_SPEED**2
-        tilt_limit = math.sin(math.radians(MAX_TILT_DEG) / 2.0) ** 2
-        decay = 1.0 - self.control_dt / GUST_TIME
+        settle_p2, settle_v2 = rules.SETTLE_POSITION**2, rules.SETTLE_SPEED**2
+        tilt_limit = rules.TILT_LIMIT
+        decay = rules.gust_decay(self.control_dt)
         controller = self.controller
         min_ticks = self._min_ticks
         n = n0
@@ -962,45 +940,15 @@ class QuadNavVectorEnv(VectorEnv):
 
     # ------------------------------------------------------------ observation and info
 
-    def _nearest_cell(self, pos: list[float]) -> Cell:
-        n1 = self.grid.size - 1
-        x = min(max(round(pos[0] / self.cell_size - 0.5), 0), n1)
-        y = min(max(round(pos[1] / self.cell_size - 0.5), 0), n1)
-        return int(x), int(y)
-
     def _mover_xy(self, t: int) -> np.ndarray:
         """World (x, y) of every mover at step t, shape (movers, 2)."""
         cells = np.array(self.grid.movers_at(t), dtype=np.float64).reshape(-1, 2)
         return (cells + 0.5) * self.cell_size
 
-    def _observe(self, i: int, cell: Cell, measured: list[float] | None) -> np.ndarray:
+    def _observe(self, i: int, cell: Cell, measured: Any) -> np.ndarray:
         """Copy i's observation of a cell, position terms from the measured position if given."""
-        obs = self.task.observe(cell, self._goals[i], int(self._steps[i]))
-        if measured is not None:
-            u = measured[0] / self.cell_size - 0.5
-            w = measured[1] / self.cell_size - 0.5
-            mdp.set_position(obs, self.obs_mode, u, w, self._goals[i], self.grid.size)
-        return obs
-
-    def _clearance(self, start: Cell, xy: np.ndarray) -> float:
-        """Smallest horizontal distance from the drone centre to a pillar surface over a path."""
-        near = self._near_pillars.get(start)
-        if near is None:
-            r = CLEARANCE_WINDOW
-            near = np.array(
-                [
-                    xy_
-                    for c, xy_ in self._pillar_xy.items()
-                    if abs(c[0] - start[0]) <= r and abs(c[1] - start[1]) <= r
-                ],
-                dtype=np.float64,
-            ).reshape(-1, 2)
-            self._near_pillars[start] = near
-        if not len(near):
-            return math.inf
-        dx = np.subtract.outer(xy[:, 0], near[:, 0])
-        dy = np.subtract.outer(xy[:, 1], near[:, 1])
-        return math.sqrt(float((dx * dx + dy * dy).min())) - self._pillar_radius
+        step = int(self._steps[i])
+        return rules.observe(self.task, cell, self._goals[i], step, measured, self.cell_size)
 
     def _sim_time(self, steps: np.ndarray) -> np.ndarray:
         """MuJoCo's `data.time` after `steps` physics steps from a reset, exactly."""
