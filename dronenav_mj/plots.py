@@ -366,7 +366,11 @@ def _outcome(r: dict[str, Any]) -> str:
 
 
 def _draw_map(ax: Any, grid: GridMap, start: Cell, goal: Cell, radius: float = 0.3) -> None:
-    """Cells, pillars, start and goal in cell units, north up."""
+    """Cells, pillars, start and goal in cell units, north up.
+
+    A 3D map is drawn from above: each column of cells as a square shaded by how many of its
+    layers are blocked (the count written in it), start and goal with their layer.
+    """
     from matplotlib.patches import Circle, Rectangle
 
     n = grid.size
@@ -380,7 +384,9 @@ def _draw_map(ax: Any, grid: GridMap, start: Cell, goal: Cell, radius: float = 0
     ax.grid(which="minor", color="0.85", linewidth=0.6)
     ax.tick_params(which="both", length=0, labelsize=7)
     ax.set_facecolor("#f4f4f0")
-    for x, y in grid.obstacles:
+    if grid.height:
+        _draw_columns(ax, grid)
+    for x, y in (c for c in grid.obstacles if not grid.height):
         ax.add_patch(Circle((x, y), radius, color=PILLAR_COLOR, zorder=2))
     for route in grid.movers:  # the route as a dashed loop, the step-0 cell as a pillar
         loop = np.array([*route, route[0]], dtype=float)
@@ -392,8 +398,25 @@ def _draw_map(ax: Any, grid: GridMap, start: Cell, goal: Cell, radius: float = 0
     ax.add_patch(
         Rectangle((goal[0] - 0.45, goal[1] - 0.45), 0.9, 0.9, color="#3cb44b", alpha=0.6, zorder=1)
     )
-    ax.text(start[0], start[1] - 0.32, "S", ha="center", va="bottom", fontsize=7, zorder=3)
-    ax.text(goal[0], goal[1] - 0.32, "G", ha="center", va="bottom", fontsize=7, zorder=3)
+    s_label, g_label = ("S", "G") if not grid.height else (f"S z{start[2]}", f"G z{goal[2]}")
+    ax.text(start[0], start[1] - 0.32, s_label, ha="center", va="bottom", fontsize=7, zorder=3)
+    ax.text(goal[0], goal[1] - 0.32, g_label, ha="center", va="bottom", fontsize=7, zorder=3)
+
+
+def _draw_columns(ax: Any, grid: GridMap) -> None:
+    """A 3D map's obstacle voxels from above: per (x, y), a square as dark as its blocked share."""
+    from matplotlib.patches import Rectangle
+
+    counts: dict[tuple[int, int], int] = {}
+    for x, y, _ in grid.obstacles:
+        counts[(x, y)] = counts.get((x, y), 0) + 1
+    for (x, y), k in counts.items():
+        share = k / grid.height
+        ax.add_patch(
+            Rectangle((x - 0.45, y - 0.45), 0.9, 0.9, color=PILLAR_COLOR, alpha=share, zorder=2)
+        )
+        ink = "white" if share > 0.5 else "0.2"
+        ax.text(x, y, str(k), ha="center", va="center", fontsize=6, color=ink, zorder=3)
 
 
 def _draw_path(ax: Any, grid: GridMap, path: dict[str, Any], color: str) -> None:
@@ -403,14 +426,20 @@ def _draw_path(ax: Any, grid: GridMap, path: dict[str, Any], color: str) -> None
     edge flown several times carries one label listing its first steps.
     """
     cells = [tuple(c) for c in path["cells"]]
+    if grid.height:  # seen from above: a climb or descent is a triangle at its cell
+        for a, b in zip(cells, cells[1:]):
+            if a[:2] == b[:2] and a != b:
+                up = b[2] > a[2]
+                mark = "^" if up else "v"
+                ax.plot(a[0] + 0.22, a[1] + (0.1 if up else -0.1), marker=mark, color=color)
     edges: dict[tuple[Cell, Cell], list[int]] = {}
     for i in range(len(cells) - 1):
-        if cells[i] != cells[i + 1]:  # an equal pair is an off-grid move: the drone stayed put
+        if cells[i][:2] != cells[i + 1][:2]:  # equal (x, y): off-grid (stayed put) or vertical
             edges.setdefault((cells[i], cells[i + 1]), []).append(i + 1)
     every = max(1, math.ceil(len(edges) / MAX_STEP_LABELS))
     last_step = len(cells) - 1
     for k, ((a, b), steps) in enumerate(edges.items()):
-        (x0, y0), (x1, y1) = a, b
+        (x0, y0), (x1, y1) = a[:2], b[:2]
         hit = b in grid.obstacles
         ox, oy = 0.07 * (y1 - y0), -0.07 * (x1 - x0)
         tip = (x0 + 0.55 * (x1 - x0), y0 + 0.55 * (y1 - y0)) if hit else (x1, y1)

@@ -81,8 +81,18 @@ def grid_frame(
     drone_xy: tuple[float, float] | None = None,
     movers: Sequence[tuple[float, float]] = (),
 ) -> np.ndarray:
-    """Top-down RGB image (north up): cells, pillars, movers (cell units), goal, trail, drone."""
+    """Top-down RGB image (north up): cells, pillars, movers (cell units), goal, trail, drone.
+
+    On a 3D map it shows the drone's layer: that layer's obstacle voxels as full squares, the
+    trail in it, and the start and goal where they are in it.
+    """
     n, p = grid.size, cell_pixels
+    obstacles, start, layer = grid.obstacles, grid.start, cell[2:]
+    if layer:
+        obstacles = frozenset(c[:2] for c in obstacles if c[2:] == layer)
+        trail = [c[:2] for c in trail if c[2:] == layer]
+        start = start[:2] if start[2:] == layer else None
+        goal = goal[:2] if goal[2:] == layer else None
     img = np.empty((n * p, n * p, 3), dtype=np.uint8)
     img[:] = FREE_RGB
 
@@ -93,13 +103,17 @@ def grid_frame(
         img[r0 : r0 + p - 2 * inset, c0 : c0 + p - 2 * inset] = rgb
 
     for c in trail:
-        if grid.in_bounds(c) and c not in grid.obstacles:
+        if grid.in_bounds((*c, *layer)) and c not in obstacles:
             box(c, TRAIL_RGB, p // 4)
-    box(grid.start, START_RGB, p // 3)
-    box(goal, GOAL_RGB, 2)
+    if start is not None:
+        box(start, START_RGB, p // 3)
+    if goal is not None:
+        box(goal, GOAL_RGB, 2)
     yy, xx = np.mgrid[0:p, 0:p]
     disc = (xx - (p - 1) / 2) ** 2 + (yy - (p - 1) / 2) ** 2 <= (0.3 * p) ** 2
-    for x, y in grid.obstacles:
+    if layer:
+        disc[:] = True  # a voxel fills its cell
+    for x, y in obstacles:
         r0, c0 = (n - 1 - y) * p, x * p
         img[r0 : r0 + p, c0 : c0 + p][disc] = PILLAR_RGB
     img[::p, :] = GRID_RGB
@@ -123,9 +137,12 @@ def action_positions(
     A move glides to the next cell, an off-grid move bumps the fence and comes back, a
     collision stops at the pillar's surface.
     """
-    from dronenav_mj.mdp import HOVER, MOVES
+    from dronenav_mj.mdp import HOVER, MOVES, MOVES_3D
 
-    dx, dy = MOVES[action] if action != HOVER else (0, 0)
+    if len(before) == 3:  # a climb or descent shows no horizontal motion
+        dx, dy = MOVES_3D[action][:2]
+    else:
+        dx, dy = MOVES[action] if action != HOVER else (0, 0)
     out = []
     for k in range(1, frames + 1):
         s = k / frames

@@ -462,7 +462,7 @@ def make_video(
     (`--set` env keys such as airframe) override the run's or the default env's."""
     from tqdm import tqdm
 
-    from dronenav_mj.mdp import ACTION_NAMES
+    from dronenav_mj.mdp import action_names
 
     out = Path(out)
     width, height = int(size[0]), int(size[1])
@@ -487,6 +487,7 @@ def make_video(
             else:
                 view = _GridView(env, film, fps, width, height)
             base = env.unwrapped
+            names = action_names(base.grid)
             with tqdm(total=episodes, disable=not progress, desc="video", unit="ep") as bar:
                 for ep in range(episodes):
                     obs, info = env.reset(seed=seed if ep == 0 else None)
@@ -500,7 +501,7 @@ def make_video(
                         action = int(act(obs, info))
                         before = base.cell
                         film.step += 1
-                        film.action = ACTION_NAMES[action]
+                        film.action = names[action]
                         obs, reward, terminated, truncated, info = env.step(action)
                         view.stepped(before, action, float(reward), info)
                         bar.set_postfix(step=film.step, frames=writer.frames)

@@ -9,11 +9,11 @@ import numpy as np
 
 from dronenav_mj import mdp
 from dronenav_mj.envs.base import NavEnv
-from dronenav_mj.maps import Cell, GridMap, pillar_name
+from dronenav_mj.maps import Cell, GridMap, obstacle_name
 
 
 class GridNavEnv(NavEnv):
-    """Discrete grid navigation: Discrete(4) actions, the reward table and observations of mdp.py."""
+    """Discrete grid navigation: Discrete(4) actions (6 on a 3D map), mdp.py's rewards and observations."""
 
     metadata = {"render_modes": ["rgb_array", "ansi"], "render_fps": 4}
 
@@ -74,7 +74,7 @@ class GridNavEnv(NavEnv):
             executed, slipped = self.task.executed_action(a, self.np_random)
         if self._static:  # mdp.transition's own fast path, one call less
             outcome, after = mdp.grid_transition(self.grid, before, executed, self._goal)
-            hit = pillar_name(after) if outcome == mdp.COLLISION else None
+            hit = obstacle_name(self.grid, after) if outcome == mdp.COLLISION else None
         else:
             outcome, after, hit = mdp.transition(self.grid, before, executed, self._goal, t)
         reward, terminated, info = mdp.step_reward_and_info(
@@ -91,7 +91,7 @@ class GridNavEnv(NavEnv):
         if self._movers:
             obs = self.task.observe(after, self._goal, self._steps)
         else:
-            obs = self._table[after[1], after[0]].copy()
+            obs = self._table[after[::-1]].copy()
         return obs, reward, terminated, truncated, info
 
     def render(self) -> np.ndarray | str | None:
@@ -111,12 +111,14 @@ class GridNavEnv(NavEnv):
         return None
 
     def _render_ansi(self) -> str:
+        """The map (on a 3D map the drone's layer) with the drone, the trail and the last step."""
         rows = []
         movers = set(self.grid.movers_at(self._steps))
+        layer = self._cell[2:]
         for y in range(self.grid.size - 1, -1, -1):
             row = []
             for x in range(self.grid.size):
-                c = (x, y)
+                c = (x, y, *layer)
                 if c == self._cell:
                     row.append("D")
                 elif c in movers:
@@ -130,7 +132,7 @@ class GridNavEnv(NavEnv):
                 else:
                     row.append(".")
             rows.append("".join(row))
-        status = f"step {self._steps}"
+        status = f"step {self._steps}" + (f"  layer {layer[0]}" if layer else "")
         if self._last:
-            status += f"  action {mdp.ACTION_NAMES[self._last['action']]}  reward {self._last['reward']:+.2f}  {self._last['outcome']}"
+            status += f"  action {mdp.action_names(self.grid)[self._last['action']]}  reward {self._last['reward']:+.2f}  {self._last['outcome']}"
         return "\n".join(rows) + "\n" + status + "\n"

@@ -1,0 +1,89 @@
+"""The grid world on 3D maps: gym ids, six actions, rendering, learning a detour over a wall."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from agent_helpers import greedy_rollout, run_episodes
+from gymnasium.utils.env_checker import check_env
+from test_maps3d import OVER
+
+import dronenav_mj  # noqa: F401  (registers the gym ids)
+from dronenav_mj import mdp
+from dronenav_mj.agents.base import EnvSpec
+from dronenav_mj.agents.registry import make_agent
+from dronenav_mj.envs.grid import GridNavEnv
+from dronenav_mj.maps import astar_path, load_map, parse_text, path_actions
+
+GRID = parse_text(OVER, name="over")
+
+
+@pytest.mark.parametrize("mode", mdp.OBS_MODES)
+def test_gym_make_on_a_3d_file_has_six_actions_and_passes_check_env(tmp_path, mode):
+    path = tmp_path / "over.txt"
+    path.write_text(OVER)
+    env = gym.make("DroneNav/Grid-v0", map=str(path), obs_mode=mode)
+    assert env.action_space == gym.spaces.Discrete(6)
+    assert env.observation_space.shape == (mdp.obs_size(mode, layers=True),)
+    check_env(env.unwrapped, skip_render_check=True)
+    check_env(
+        GridNavEnv("random3d:6:3:0.2:1", obs_mode=mode, start_goal="random"),
+        skip_render_check=True,
+    )
+
+
+def test_the_astar_path_flies_to_the_goal_and_observations_are_mdps():
+    env = GridNavEnv(GRID, obs_mode="relative", render_mode="ansi")
+    obs, info = env.reset(seed=0)
+    assert info["cell"] == (0, 3, 0) and info["distance"] == 6
+    path = astar_path(GRID)
+    total = 0.0
+    for action, cell in zip(path_actions(path), path[1:]):
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        assert info["cell"] == cell and env.cell == cell
+        assert np.array_equal(obs, mdp.observe_cell(GRID, cell, GRID.goal, "relative"))
+    assert terminated and info["is_success"] and total == pytest.approx(10 - 0.9)
+    assert "layer 0" in env.render() and "action right" in env.render()
+
+
+def test_collisions_name_the_box_and_leaving_the_stack_is_off_grid():
+    env = GridNavEnv(GRID)
+    env.reset()
+    _, reward, terminated, _, info = env.step(mdp.DESCEND)
+    assert (reward, terminated, info["off_grid"], env.cell) == (-1.0, False, True, (0, 3, 0))
+    _, reward, terminated, _, info = env.step(mdp.DOWN)
+    assert (reward, terminated, info["collision_with"]) == (-10.0, True, "block_0_2_0_1")
+
+
+def test_rgb_frames_show_the_drones_layer():
+    env = GridNavEnv(GRID, render_mode="rgb_array", cell_pixels=8)
+    env.reset()
+    low = env.render()
+    env.step(mdp.ASCEND)
+    env.step(mdp.ASCEND)
+    top = env.render()
+    assert low.shape == top.shape == (32, 32, 3)
+    wall = (slice(8, 24), slice(0, 32))  # rows y = 2, 1
+    assert (low[wall] != top[wall]).any()  # walls below, open air on the top layer
+
+
+def test_a_3d_random_map_is_a_valid_env_with_random_pairs():
+    env = GridNavEnv(load_map("random3d:8:4:0.25:2"), start_goal="random")
+    for seed in range(5):
+        _, info = env.reset(seed=seed)
+        assert len(info["cell"]) == 3 and env.grid.is_free(info["goal"])
+
+
+@pytest.mark.parametrize(
+    "algo, mode, episodes", [("qlearning", "paper", 400), ("dqn", "relative", 400)]
+)
+def test_agents_learn_the_detour_over_the_wall(algo, mode, episodes):
+    env = GridNavEnv(GRID, obs_mode=mode)
+    agent = make_agent(algo, EnvSpec.of_env(env), {}, seed=0)
+    rows = run_episodes(agent, env, episodes, seed=0)
+    success, moves, actions = greedy_rollout(agent, env)
+    assert success and moves == 10
+    assert mdp.ASCEND in actions and mdp.DESCEND in actions
+    assert sum(r["success"] for r in rows[-50:]) >= 20
