@@ -343,6 +343,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, required=True, help="output directory for PNGs")
 
     p = sub.add_parser("reproduce", help="the paper's comparison, the ablations and a report")
+    from dronenav_mj.experiments.reproduce import PROFILES
+
     group = p.add_mutually_exclusive_group()
     group.add_argument(
         "--quick",
@@ -361,8 +363,9 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument(
         "--profile",
         dest="profile",
-        choices=["tiny", "quick", "full"],
-        help=f"a profile by name (tiny: {_profile_text('tiny')}, a smoke test)",
+        choices=list(PROFILES),
+        help=f"a profile by name (tiny: {_profile_text('tiny')}, a smoke test; stochastic: "
+        "only the stochastic, non-stationary section, which --full includes)",
     )
     from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE
 

@@ -869,6 +869,7 @@ BUILTIN_DESCRIPTIONS = {
     "paper10": "10x10, 18 pillars, start (0,0), goal (9,9); A* 22 moves (Manhattan 18), two dead ends",
     "open10": "10x10 without obstacles, start (0,0), goal (9,9)",
     "physics5": "5x5, 4 pillars, start (0,0), goal (4,4): small enough to train in physics",
+    "paper10-movers": "paper10's pillars plus 3 movers drawn by random_movers (seed 0); A* 24 moves",
     "random:N:DENSITY:SEED": "N x N with about DENSITY of the cells blocked, solvable, seeded",
     "random:N:DENSITY:SEED:MOVERS": "the same pillars plus MOVERS patrolling movers, solvable",
     "random3d:N:H:DENSITY:SEED": "N x N x H layers: columns, beams and overhangs, solvable, seeded",
@@ -1012,6 +1013,11 @@ def load_map(
             grid = parse_text(BUILTIN_TEXT[text_spec], text_spec, text_spec)
         elif text_spec == "open10":
             grid = GridMap(10, frozenset(), (0, 0), (9, 9), "open10")
+        elif text_spec == "paper10-movers":  # the generic mover draw, its first seed, unselected
+            drawn = random_movers(load_map("paper10"), 3, 0)
+            grid = GridMap(
+                10, drawn.obstacles, drawn.start, drawn.goal, text_spec, movers=drawn.movers
+            )
         elif text_spec.startswith("random:"):
             grid = _random_from_spec(text_spec)
         elif text_spec.startswith("random3d:"):

@@ -88,7 +88,7 @@ def aggregate(results: list[dict], profile: Any) -> dict[str, Any]:
     }
     claims: dict[str, Any] = {}
     groups = _group(results, "main", "algo", "obs")
-    for obs in ("paper", "relative"):
+    for obs in ("paper", "relative") if getattr(profile, "paper", True) else ():
         dqn = [claim_scores(r, budget) for r in groups.get(("dqn", obs), [])]
         ql = [claim_scores(r, budget) for r in groups.get(("qlearning", obs), [])]
         fair_groups = _group(results, "fair", "algo", "obs")
@@ -117,7 +117,13 @@ def aggregate(results: list[dict], profile: Any) -> dict[str, Any]:
             }
         claims[obs] = per_obs
     errors = [{"name": r["name"], "error": r["error"]} for r in results if "error" in r]
+    sections: dict[str, Any] = {}
+    if getattr(profile, "stochastic", None) is not None:
+        from dronenav_mj.experiments import stochastic
+
+        sections["stochastic"] = stochastic.aggregate(results, profile.stochastic)
     return {
+        **sections,
         "grid_physics_disagreements": grid_physics_disagreements(results),
         "tables": {
             "main": main,
@@ -226,11 +232,30 @@ def write_report(
     from dronenav_mj.agents.base import atomic_write_bytes
 
     profile = payload["profile"]
+    lines = [f"# dronenav-mj reproduction ({profile['name']})", "", *([note, ""] if note else [])]
+    if profile.get("paper", True):
+        lines += _paper_lines(out, payload, timing, video)
+    else:
+        lines.append(f"{_wall(timing)}.")
+    if payload.get("stochastic"):
+        from dronenav_mj.experiments.stochastic import report_lines
+
+        lines += report_lines(out, payload)
+    if payload["errors"]:
+        lines += ["", "## Failed trials", ""]
+        lines += [f"- `{e['name']}`: {e['error']}" for e in payload["errors"]]
+    lines += ["", "## Versions", ""]
+    lines += [f"- {k}: {v}" for k, v in payload["versions"].items()]
+    atomic_write_bytes(out / name, ("\n".join(lines) + "\n").encode())
+
+
+def _paper_lines(
+    out: Path, payload: dict[str, Any], timing: dict[str, Any], video: bool
+) -> list[str]:
+    """The paper's sections of the report: head to head, claims, generalization, physics, …"""
+    profile = payload["profile"]
     tables = payload["tables"]
     lines = [
-        f"# dronenav-mj reproduction ({profile['name']})",
-        "",
-        *([note, ""] if note else []),
         f"{profile['seeds']} seeds, {profile['episodes']} training episodes per run on "
         f"`{profile['map']}`, greedy evaluation every {profile['eval_every']} episodes. "
         f"{_wall(timing)}.",
@@ -308,13 +333,7 @@ def write_report(
             "",
             *_table(tables["family"], MAIN_COLUMNS[:6]),
         ]
-    if payload["errors"]:
-        lines += ["", "## Failed trials", ""]
-        lines += [f"- `{e['name']}`: {e['error']}" for e in payload["errors"]]
-    lines += _figures_and_video(out, payload, video)
-    lines += ["", "## Versions", ""]
-    lines += [f"- {k}: {v}" for k, v in payload["versions"].items()]
-    atomic_write_bytes(out / name, ("\n".join(lines) + "\n").encode())
+    return lines + _figures_and_video(out, payload, video)
 
 
 def _disagreement_lines(rows: list[dict[str, Any]]) -> list[str]:

@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE, EvalSpec, Trial, run_trials
+from dronenav_mj.experiments.stochastic import StochasticSpec
 
 TIMING_HEARTBEAT_S = 60.0
 """Seconds between rewrites of timing.json while trials run."""
@@ -58,6 +59,16 @@ class Profile:
     """Observations the fair generalization protocol (random training pairs) runs with."""
     random_obs: tuple[str, ...] = ("paper", "relative")
     """Observations of the random-map runs."""
+    paper: bool = True
+    """Whether the paper's sections run (head to head, fair, random maps, physics, family)."""
+    stochastic: StochasticSpec | None = None
+    """The stochastic, non-stationary section (experiments/stochastic.py; None: not run)."""
+
+
+STOCHASTIC = StochasticSpec(
+    seeds=10, episodes=500, eval_every=25, eval_episodes=20, physics_episodes=5, eval_steps=100
+)
+"""The stochastic section of `--profile stochastic` and `--full`."""
 
 
 PROFILES = {
@@ -106,6 +117,23 @@ PROFILES = {
         gust=0.3,
         family=True,
         family_seeds=3,
+        stochastic=STOCHASTIC,
+    ),
+    "stochastic": Profile(
+        name="stochastic",
+        seeds=STOCHASTIC.seeds,
+        episodes=STOCHASTIC.episodes,
+        eval_every=STOCHASTIC.eval_every,
+        heldout=0,
+        other_maps=(),
+        random_maps=0,
+        physics_episodes=0,
+        wind=0.0,
+        gust=0.0,
+        family=False,
+        sb3=False,
+        paper=False,
+        stochastic=STOCHASTIC,
     ),
 }
 
@@ -135,9 +163,11 @@ def build_trials(profile: Profile, with_algos: tuple[str, ...] = ()) -> list[Tri
     """Every trial of a reproduction, named for its directory.
 
     `with_algos` adds more algorithms (a plugin's, say) to the head-to-head: the same main and
-    fair trials as Q-learning and DQN, same map, rewards, budget, seeds and evaluations.
+    fair trials as Q-learning and DQN, same map, rewards, budget, seeds and evaluations (and
+    to the stochastic section, beside its algorithms).
     """
     from dronenav_mj.agents.registry import REGISTRY, known_algos
+    from dronenav_mj.experiments import stochastic
 
     for algo in with_algos:
         if algo in GRID_ALGOS or algo == "sb3-dqn":
@@ -146,6 +176,17 @@ def build_trials(profile: Profile, with_algos: tuple[str, ...] = ()) -> list[Tri
             raise ValueError(f"--with-algo {algo}: unknown algo (known: {', '.join(REGISTRY)})")
     if len(set(with_algos)) != len(with_algos):
         raise ValueError("--with-algo: an algorithm is named twice")
+    trials = _paper_trials(profile, with_algos) if profile.paper else []
+    if profile.stochastic is not None:
+        extra = tuple(a for a in with_algos if a not in profile.stochastic.algos)
+        trials += stochastic.build_trials(profile.stochastic, extra)
+    return trials
+
+
+def _paper_trials(profile: Profile, with_algos: tuple[str, ...]) -> list[Trial]:
+    """The paper's sections: head to head, fair protocol, random maps, physics, family."""
+    from dronenav_mj.agents.registry import REGISTRY
+
     head_to_head = (*GRID_ALGOS, *with_algos)
     from dronenav_mj.evaluate import heldout_pairs
     from dronenav_mj.maps import load_map

@@ -31,6 +31,9 @@ class EvalSpec:
     episodes: int = 1
     env: dict[str, Any] = field(default_factory=dict)
     seed: int = 0
+    seeded: bool = False
+    """Reset episode i with seed + i (two worlds then draw the same slips episode by episode)
+    and keep every episode's outcome and length."""
 
 
 @dataclass
@@ -56,13 +59,24 @@ class Trial:
         return cls(**d)
 
 
-def _strip(result: dict[str, Any]) -> dict[str, Any]:
-    """Evaluation summary without the per-episode rollouts (kept: the first path)."""
+def _strip(result: dict[str, Any], outcomes: bool = False) -> dict[str, Any]:
+    """Evaluation summary without the per-episode rollouts (kept: the first path, and with
+    `outcomes` each episode's [outcome, length])."""
     out = {k: v for k, v in result.items() if k != "rollouts"}
     rollouts = result.get("rollouts") or []
     if rollouts:
         out["first_path"] = rollouts[0]["cells"]
+    if outcomes:
+        out["outcomes"] = [[_outcome(r), r["length"]] for r in rollouts]
     return out
+
+
+def _outcome(rollout: dict[str, Any]) -> str:
+    """How an episode ended: success, collision, unstable or timeout."""
+    for key in ("success", "collision", "unstable", "timeout"):
+        if rollout[key]:
+            return key
+    return "open"
 
 
 def run_trial(trial_dict: dict[str, Any], out_dir: str) -> dict[str, Any]:
@@ -119,7 +133,7 @@ def _evaluated(
     """A trained trial's result: its evaluations, summary and learning curve."""
     evals = {}
     for spec in trial.evals:
-        evals[spec.name] = _strip(_evaluate(cfg, spec, policy_factory))
+        evals[spec.name] = _strip(_evaluate(cfg, spec, policy_factory), spec.seeded)
     return {
         "name": trial.name,
         "tags": trial.tags,
@@ -324,7 +338,7 @@ def _curve_points(metrics: Path) -> list[tuple[int, int, float, bool]]:
 
 
 def _evaluate(cfg: Any, spec: EvalSpec, policy_factory: Callable) -> dict[str, Any]:
-    from dronenav_mj.evaluate import evaluate
+    from dronenav_mj.evaluate import evaluate, rollout, summarize
     from dronenav_mj.train import env_from_config
 
     overrides: dict[str, Any] = {"start_goal": "fixed"}
@@ -339,7 +353,16 @@ def _evaluate(cfg: Any, spec: EvalSpec, policy_factory: Callable) -> dict[str, A
     pairs = [(tuple(s), tuple(g)) for s, g in spec.pairs] if spec.pairs else None
     episodes = max(spec.episodes, len(pairs) if pairs else 1)
     try:
-        return evaluate(env, policy_factory(env), episodes, spec.seed, pairs)
+        if not spec.seeded:
+            return evaluate(env, policy_factory(env), episodes, spec.seed, pairs)
+        policy = policy_factory(env)
+        options = [{"start": tuple(s), "goal": tuple(g)} for s, g in pairs] if pairs else [None]
+        return summarize(
+            [
+                rollout(env, policy, seed=spec.seed + i, options=options[i % len(options)])
+                for i in range(episodes)
+            ]
+        )
     finally:
         env.close()
 
