@@ -143,6 +143,20 @@ class NavVectorEnv(VectorEnv):
             raise ValueError("reset_mask must select at least one copy")
         return idx, options
 
+    def _copy_seeds(self, seed: Any) -> list[int | None] | None:
+        """Per-copy seeds (seed + i for an int seed, or a list of B), None when none was given."""
+        b = self.num_envs
+        if seed is None:
+            return None
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(b)]
+        if isinstance(seed, (list, tuple)) and len(seed) == b:
+            for s in seed:
+                if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
+                    raise ValueError(f"seeds must be integers or None, got {s!r}")
+            return [None if s is None else int(s) for s in seed]
+        raise ValueError(f"seed must be an integer, a list of {b} seeds or None, got {seed!r}")
+
     def _option_xy(self, options: dict, key: str) -> np.ndarray | None:
         """A start/goal option as a (B, 2) integer array (None if absent)."""
         if key not in options:

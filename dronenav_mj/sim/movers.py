@@ -43,6 +43,12 @@ def smoothstep(u: float) -> float:
     return u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
 
 
+def mover_xy(grid: GridMap, t: int, cell_size: float) -> np.ndarray:
+    """World (x, y) of every mover's cell centre at step t, shape (movers, 2)."""
+    cells = np.array(grid.movers_at(t), dtype=np.float64).reshape(-1, 2)
+    return (cells + 0.5) * cell_size
+
+
 class MoverTrack:
     """The movers' world (x, y) during one grid action, written into MjData.mocap_pos."""
 
@@ -54,8 +60,7 @@ class MoverTrack:
         self._to = np.zeros((len(mocaps), 2))
 
     def _xy(self, t: int) -> np.ndarray:
-        cells = np.array(self.grid.movers_at(t), dtype=np.float64).reshape(-1, 2)
-        return (cells + 0.5) * self.cell_size
+        return mover_xy(self.grid, t, self.cell_size)
 
     def place(self, mocap_pos: np.ndarray, t: int) -> None:
         """Stand every mover on its cell of step t."""
