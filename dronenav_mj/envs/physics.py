@@ -35,6 +35,12 @@ action on a mover map lasts at least that long, and touching a mover is a collis
 reports the commanded cell, as the grid world does. `slip=p` turns the commanded move into a
 perpendicular one (mdp.slip_action, drawn first in the step) and the drone flies there;
 `allow_wait=True` adds the hover action (id 4): fly to the own cell's centre.
+
+On a 3D map (a stack of layers; `Discrete(6)`) the drone flies layer z at its centre's altitude
+(`sim.scene.Layers`), ascend and descend fly one layer up or down under the same controller and
+settle rule, every vertical run of obstacle voxels is one box, any contact with a box ends the
+episode, the observation's z term comes from the measured height and `min_clearance` is the
+3D distance from the drone's centre to the nearest box surface.
 """
 
 from __future__ import annotations
@@ -55,7 +61,7 @@ from dronenav_mj.sim.control import ControlGains, QuadController
 from dronenav_mj.sim.estimate import filter_gain
 from dronenav_mj.sim.movers import MoverTrack, min_ticks
 from dronenav_mj.sim.rules import DISTURBANCES, Flight, PhysicsParams
-from dronenav_mj.sim.scene import build_scene, cell_centre
+from dronenav_mj.sim.scene import build_scene, cell_centre, flight_altitude, voxel_boxes
 
 _WARNINGS = tuple(w for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING")
 """Every MuJoCo warning counts as a physical failure (a bad state, a full buffer, ...)."""
@@ -81,7 +87,7 @@ def check_gains(gains: object) -> None:
 
 
 class QuadNavEnv(NavEnv):
-    """Grid navigation flown by a quadrotor in MuJoCo: Discrete(4) actions, the MDP of mdp.py."""
+    """Grid navigation flown by a quadrotor in MuJoCo: Discrete(4) actions (6 on a 3D map), mdp.py's MDP."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
@@ -181,10 +187,13 @@ class QuadNavEnv(NavEnv):
         self._body = body
         self._mass0 = float(self.model.body_mass[body])
         self._inertia0 = self.model.body_inertia[body].copy()
-        self._pillars = rules.Pillars(
+        self._layers = self.scene.layers
+        self._pillars: rules.Pillars | rules.Boxes = rules.Pillars(
             {c: cell_centre(c, self.cell_size) for c in self.scene.pillar_cells.values()},
             self.scene.config.pillar_radius,  # type: ignore[arg-type]
         )
+        if self._layers is not None:
+            self._pillars = rules.Boxes(voxel_boxes(self.grid, self.scene.config))
         self._bind_data()
         self._tick_hook: Any = None
         """Called as hook(env) once per controller tick inside an action (None: no call)."""
@@ -224,7 +233,7 @@ class QuadNavEnv(NavEnv):
         tx, ty = cell_centre(target, self.cell_size)
         if self._movers is not None:
             self._movers.start(self._steps)
-        flight = self._fly(tx, ty, self.altitude, hold=off_grid)
+        flight = self._fly(tx, ty, flight_altitude(target, self.scene.config), hold=off_grid)
         outcome, after = rules.flight_outcome(
             flight,
             before,
@@ -235,6 +244,8 @@ class QuadNavEnv(NavEnv):
             self._mover_geoms,
             self.cell_size,
             self.grid.size,
+            self._layers,
+            self.scene.block_cells,
         )
         reward, terminated, info = mdp.step_reward_and_info(
             self.task.reward, outcome, before, after, self._goal, slipped
@@ -296,11 +307,12 @@ class QuadNavEnv(NavEnv):
         mujoco.mj_resetData(m, d)
         x, y = cell_centre(cell, self.cell_size)
         qpos = self.scene.hover_qpos.copy()
-        qpos[:3] = (x, y, self.altitude)
+        qpos[:3] = (x, y, flight_altitude(cell, self.scene.config))
         d.qpos[:7] = qpos
         d.ctrl[:] = self.scene.hover_ctrl
         gx, gy = cell_centre(self._goal, self.cell_size)
-        d.mocap_pos[self.scene.goal_mocap] = (gx, gy, 0.0)
+        lift = flight_altitude(self._goal, self.scene.config) - self.altitude
+        d.mocap_pos[self.scene.goal_mocap] = (gx, gy, lift)
         if self._movers is not None:
             self._movers.place(d.mocap_pos, self._steps)
         self._xfrc[0] = self._wind_xy[0] + self._gust_xy[0]
@@ -335,7 +347,8 @@ class QuadNavEnv(NavEnv):
         decay = rules.gust_decay(self.control_dt)
         xs: list[float] = []
         ys: list[float] = []
-        xs_append, ys_append = xs.append, ys.append
+        zs: list[float] = []
+        xs_append, ys_append, zs_append = xs.append, ys.append, zs.append
         settled = tilted = False
         other = None
         tick = 0
@@ -345,6 +358,7 @@ class QuadNavEnv(NavEnv):
             px, py, pz, qw, qx, qy, qz = q
             xs_append(px)
             ys_append(py)
+            zs_append(pz)
             if noise is None:
                 mx, my, mz = px, py, pz
             else:  # the position estimate (sim.estimate): odometry, then the noisy fix
@@ -422,7 +436,7 @@ class QuadNavEnv(NavEnv):
             position=(px, py, pz),
             measured=(mx, my, mz),
             tracking_error=rules.tracking_error((tx, ty, tz), (px, py, pz)),
-            min_clearance=self._pillars.clearance(self._cell, xs, ys),
+            min_clearance=self._pillars.clearance(self._cell, xs, ys, zs),
         )
 
     def _drone_contact(self) -> int | None:
@@ -447,7 +461,9 @@ class QuadNavEnv(NavEnv):
 
     def _observe(self, cell: Cell, measured: Any) -> np.ndarray:
         """The cell's observation, its position terms overwritten with the measured position."""
-        return rules.observe(self.task, cell, self._goal, self._steps, measured, self.cell_size)
+        return rules.observe(
+            self.task, cell, self._goal, self._steps, measured, self.cell_size, self._layers
+        )
 
     def _flight_info(self, flight: Flight) -> dict[str, Any]:
         info = rules.flight_info(flight, self.substeps, self.control_dt, self.scene.geom_name)

@@ -18,7 +18,7 @@ import numpy as np
 from dronenav_mj import mdp
 from dronenav_mj.maps import Cell, GridMap
 from dronenav_mj.sim.airframe import DEFAULT_AIRFRAME
-from dronenav_mj.sim.scene import SceneConfig, flight_config
+from dronenav_mj.sim.scene import Layers, SceneConfig, flight_config
 
 CONTROL_SUBSTEPS = 5
 """Physics steps per controller tick at the default rates (500 Hz physics, 100 Hz control)."""
@@ -123,23 +123,36 @@ def max_ticks(params: PhysicsParams, control_dt: float) -> int:
 # ---------------------------------------------------------------- positions and cells
 
 
-def nearest_cell(pos: Any, cell_size: float, size: int) -> Cell:
-    """The cell whose centre is nearest to world position `pos`, clamped to the grid."""
+def nearest_cell(pos: Any, cell_size: float, size: int, layers: Layers | None = None) -> Cell:
+    """The cell whose centre is nearest to world position `pos`, clamped to the grid (and the
+    stack of `layers` on a 3D map)."""
     n1 = size - 1
     x = min(max(round(pos[0] / cell_size - 0.5), 0), n1)
     y = min(max(round(pos[1] / cell_size - 0.5), 0), n1)
+    if layers is not None:
+        return int(x), int(y), layers.nearest(pos[2])
     return int(x), int(y)
 
 
 def observe(
-    task: mdp.NavTask, cell: Cell, goal: Cell, step: int, measured: Any, cell_size: float
+    task: mdp.NavTask,
+    cell: Cell,
+    goal: Cell,
+    step: int,
+    measured: Any,
+    cell_size: float,
+    layers: Layers | None = None,
 ) -> np.ndarray:
     """A cell's observation at a step, its position terms from `measured` (world m) if given."""
     obs = task.observe(cell, goal, step)
     if measured is not None:
         u = measured[0] / cell_size - 0.5
         w = measured[1] / cell_size - 0.5
-        mdp.set_position(obs, task.obs_mode, u, w, goal, task.grid.size)
+        if layers is None:
+            mdp.set_position(obs, task.obs_mode, u, w, goal, task.grid.size)
+        else:
+            v = layers.units(measured[2])
+            mdp.set_position(obs, task.obs_mode, u, w, goal, task.grid.size, v, layers.height)
     return obs
 
 
@@ -166,15 +179,49 @@ class Pillars:
             self._near[start] = near
         return near
 
-    def clearance(self, start: Cell, xs: Any, ys: Any) -> float:
+    def clearance(self, start: Cell, xs: Any, ys: Any, zs: Any = None) -> float:
         """Smallest horizontal distance from the drone centre to a pillar surface over a path
-        that began in `start` (inf when no pillar is near)."""
+        that began in `start` (inf when no pillar is near); `zs` is for Boxes' signature."""
         near = self.near(start)
         if not len(near):
             return math.inf
         dx = np.subtract.outer(np.asarray(xs), near[:, 0])
         dy = np.subtract.outer(np.asarray(ys), near[:, 1])
         return math.sqrt(float((dx * dx + dy * dy).min())) - self.radius
+
+
+class Boxes:
+    """A 3D map's obstacle boxes, for the clearance of a flight to the nearest box surface."""
+
+    def __init__(self, boxes: list[tuple[Any, Any, Any, tuple[Cell, ...]]]) -> None:
+        self.boxes = [(voxels[0][:2], np.subtract(c, h), np.add(c, h)) for _, c, h, voxels in boxes]
+        self._near: dict[Cell, tuple[np.ndarray, np.ndarray]] = {}
+
+    def near(self, start: Cell) -> tuple[np.ndarray, np.ndarray]:
+        """(k, 3) lower and upper corners of the boxes within CLEARANCE_WINDOW cells (cached)."""
+        key = start[:2]
+        near = self._near.get(key)
+        if near is None:
+            r = CLEARANCE_WINDOW
+            chosen = [
+                (lo, hi)
+                for (x, y), lo, hi in self.boxes
+                if abs(x - key[0]) <= r and abs(y - key[1]) <= r
+            ]
+            lo = np.array([c[0] for c in chosen], dtype=np.float64).reshape(-1, 3)
+            hi = np.array([c[1] for c in chosen], dtype=np.float64).reshape(-1, 3)
+            near = self._near[key] = (lo, hi)
+        return near
+
+    def clearance(self, start: Cell, xs: Any, ys: Any, zs: Any = None) -> float:
+        """Smallest distance from the drone centre to a box surface over a path that began in
+        `start` (inf when no box is near)."""
+        lo, hi = self.near(start)
+        if not len(lo):
+            return math.inf
+        pts = np.stack([np.asarray(xs), np.asarray(ys), np.asarray(zs)], axis=1)[:, None, :]
+        gap = np.maximum(np.maximum(lo - pts, pts - hi), 0.0)
+        return float(np.sqrt((gap * gap).sum(axis=2)).min())
 
 
 # ---------------------------------------------------------------- one flight's outcome
@@ -200,6 +247,10 @@ FROZEN = Flight(0, False, None, True, (math.nan,) * 3, (math.nan,) * 3, math.nan
 
 def flight_target(before: Cell, action: int, grid: GridMap) -> tuple[Cell, bool]:
     """The cell an action flies to and whether it is refused as off-grid (then it holds `before`)."""
+    if grid.height:
+        nxt = tuple(c + d for c, d in zip(before, mdp.MOVES_3D[action]))
+        off_grid = not grid.in_bounds(nxt)
+        return (before if off_grid else nxt), off_grid
     dx, dy = mdp.MOVES[action] if action != mdp.HOVER else (0, 0)
     nxt = (before[0] + dx, before[1] + dy)
     off_grid = not grid.in_bounds(nxt)
@@ -222,12 +273,16 @@ def flight_outcome(
     mover_geoms: Collection[int],
     cell_size: float,
     size: int,
+    layers: Layers | None = None,
+    blocks: dict[int, frozenset[Cell]] | None = None,
 ) -> tuple[str, Cell]:
     """The MDP outcome of a flight and the cell it reports.
 
     A failure keeps the cell; a contact is a collision reported in the pillar's cell, the
     commanded cell for a mover (as the grid world does), the nearest cell for anything else;
-    the goal needs the drone settled in the goal cell.
+    the goal needs the drone settled in the goal cell. On a 3D map (`layers`) a box holds a
+    vertical run of voxels (`blocks`): a hit reports the commanded cell when it is in the box,
+    else the box's voxel nearest to the drone.
     """
     if flight.unstable:
         return (mdp.OFF_GRID if off_grid else mdp.MOVE), before
@@ -235,10 +290,14 @@ def flight_outcome(
         if flight.other in mover_geoms:
             return mdp.COLLISION, target
         pillar = pillar_cells.get(flight.other)
-        return mdp.COLLISION, pillar or nearest_cell(flight.position, cell_size, size)
+        if pillar is not None and blocks:
+            run = blocks[flight.other]
+            z = layers.nearest(flight.position[2]) if layers is not None else 0
+            pillar = target if target in run else min(run, key=lambda c: abs(c[2] - z))
+        return mdp.COLLISION, pillar or nearest_cell(flight.position, cell_size, size, layers)
     if off_grid:
         return mdp.OFF_GRID, before
-    cell = nearest_cell(flight.position, cell_size, size)
+    cell = nearest_cell(flight.position, cell_size, size, layers)
     if flight.settled and cell == goal:
         return mdp.GOAL, cell
     return mdp.MOVE, cell

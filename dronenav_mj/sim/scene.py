@@ -7,6 +7,12 @@ World convention: the map's south-west corner is the world origin, x points east
 cell (x, y) is the square [x·c, (x+1)·c] × [y·c, (y+1)·c] with its centre at
 ((x + 0.5)·c, (y + 0.5)·c) for cell size c. A world position p is (p / c − 0.5) in *cell units*,
 so rounding cell units gives the cell whose centre is nearest.
+
+On a 3D map (a stack of H layers) layer z is flown at `base + (z + ½)·layer_height`, with
+`layer_height` the cell size and `base = altitude − ½·layer_height` by default, so layer 0 is
+flown at the 2D altitude (1 m, then 2 m, 3 m, ... for the quadrotor's 1 m cells). Each vertical
+run of obstacle voxels is one box filling its cells' volume (a run from layer 0 stands on the
+floor); 2D maps keep their cylinder pillars.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from dronenav_mj.maps import Cell, GridMap, mover_name, pillar_name
+from dronenav_mj.maps import Cell, GridMap, block_name, mover_name, pillar_name, vertical_runs
 from dronenav_mj.sim.airframe import DEFAULT_AIRFRAME, get_airframe
 
 
@@ -50,9 +56,14 @@ class SceneConfig:
     timestep: float = 0.002
     airframe: str = DEFAULT_AIRFRAME
     """The drone (`sim.airframe.AIRFRAMES`)."""
+    layer_height: float | None = None
+    """Height (m) of a layer of a 3D map; None: the cell size."""
 
     def __post_init__(self) -> None:
         get_airframe(self.airframe)
+        if self.layer_height is None:
+            object.__setattr__(self, "layer_height", self.cell_size)
+        _check_positive("layer_height", self.layer_height)
         for name in ("cell_size", "altitude", "timestep"):
             _check_positive(name, getattr(self, name))
         if self.pillar_radius is None:
@@ -92,6 +103,76 @@ def to_cell_units(x: float, y: float, cell_size: float = 1.0) -> tuple[float, fl
     return x / cell_size - 0.5, y / cell_size - 0.5
 
 
+@dataclass(frozen=True)
+class Layers:
+    """Where a 3D map's layers are flown: layer z at altitude + z·layer_height (its centre)."""
+
+    altitude: float
+    """Flight altitude (m) of layer 0, base + ½·layer_height."""
+    layer_height: float
+    """Height (m) of one layer."""
+    height: int
+    """Number of layers H."""
+
+    @classmethod
+    def of(cls, grid: GridMap, config: SceneConfig) -> Layers | None:
+        """The layers of a 3D map's scene; None for a 2D map."""
+        if not grid.height:
+            return None
+        return cls(config.altitude, float(config.layer_height), grid.height)  # type: ignore[arg-type]
+
+    @property
+    def base(self) -> float:
+        """Bottom (m) of layer 0."""
+        return self.altitude - 0.5 * self.layer_height
+
+    def flight_altitude(self, z: int) -> float:
+        """Altitude (m) of the centre of layer z."""
+        return self.altitude + z * self.layer_height
+
+    def units(self, height_m: float) -> float:
+        """A world height in layer units: layer z's centre is z."""
+        return (height_m - self.altitude) / self.layer_height
+
+    def nearest(self, height_m: float) -> int:
+        """The layer whose centre is nearest to a world height, clamped to the stack."""
+        return int(min(max(round(self.units(height_m)), 0), self.height - 1))
+
+    @property
+    def top(self) -> float:
+        """Top (m) of the highest layer."""
+        return self.base + self.height * self.layer_height
+
+
+def flight_altitude(cell: Cell, config: SceneConfig) -> float:
+    """Altitude (m) at which a cell is flown: the config's, or on a 3D map its layer's centre."""
+    if len(cell) == 3:
+        return config.altitude + cell[2] * config.layer_height  # type: ignore[operator]
+    return config.altitude
+
+
+def voxel_boxes(
+    grid: GridMap, config: SceneConfig
+) -> list[tuple[str, tuple[float, float, float], tuple[float, float, float], tuple[Cell, ...]]]:
+    """The boxes of a 3D map: per vertical run, (name, centre, half sizes, voxels), in metres.
+
+    A box fills its cells' volume; a run that starts at layer 0 reaches down to the floor.
+    """
+    layers = Layers.of(grid, config)
+    if layers is None:
+        return []
+    c, h = config.cell_size, layers.layer_height
+    boxes = []
+    for x, y, z0, z1 in vertical_runs(grid):
+        bottom = 0.0 if z0 == 0 else layers.base + z0 * h
+        top = layers.base + (z1 + 1) * h
+        centre = ((x + 0.5) * c, (y + 0.5) * c, 0.5 * (bottom + top))
+        half = (0.5 * c, 0.5 * c, 0.5 * (top - bottom))
+        voxels = tuple((x, y, z) for z in range(z0, z1 + 1))
+        boxes.append((block_name(x, y, z0, z1), centre, half, voxels))
+    return boxes
+
+
 @dataclass
 class Scene:
     """A compiled scene and the ids the physics env needs."""
@@ -108,6 +189,10 @@ class Scene:
     names: dict[int, str] = field(default_factory=dict)
     mover_mocaps: tuple[int, ...] = ()
     """Mocap index of each mover's body (the map's mover order)."""
+    block_cells: dict[int, frozenset[Cell]] = field(default_factory=dict)
+    """On a 3D map: each box geom's voxels (`pillar_cells` gives its lowest)."""
+    layers: Layers | None = None
+    """Where a 3D map's layers are flown (None for a 2D map)."""
 
     def geom_name(self, geom: int) -> str:
         """Name of a geom id (its id as text when unnamed)."""
@@ -118,7 +203,7 @@ def build_spec(grid: GridMap, config: SceneConfig | None = None) -> mujoco.MjSpe
     """The MjSpec of the whole scene for a map (drone at the start cell, hovering)."""
     cfg = config or SceneConfig()
     spec = mujoco.MjSpec.from_file(str(WORLD_XML))
-    spec.modelname = f"dronenav {grid.name or f'{grid.size}x{grid.size}'}"
+    spec.modelname = f"dronenav {grid.name or grid.shape_text}"
     spec.option.timestep = cfg.timestep
     # one checker square per cell
     spec.material("floor").texrepeat = [1.0 / cfg.cell_size, 1.0 / cfg.cell_size]
@@ -144,9 +229,11 @@ def build_spec(grid: GridMap, config: SceneConfig | None = None) -> mujoco.MjSpe
         material="floor",
     )
     _add_pillars(spec, grid, cfg)
+    _add_boxes(spec, grid, cfg)
     _add_movers(spec, grid, cfg)
     _add_goal(spec, grid, cfg)
-    _add_cameras(spec, span, cfg)
+    layers = Layers.of(grid, cfg)
+    _add_cameras(spec, span, cfg, layers.top if layers else cfg.pillar_height)  # type: ignore[arg-type]
     _attach_drone(spec, grid, cfg)
     return spec
 
@@ -163,7 +250,14 @@ def build_scene(grid: GridMap, config: SceneConfig | None = None) -> Scene:
         for g in range(model.ngeom)
         if model.geom_bodyid[g] == drone and (model.geom_contype[g] or model.geom_conaffinity[g])
     )
-    pillar_cells = {model.geom(pillar_name(c)).id: c for c in sorted(grid.obstacles)}
+    block_cells: dict[int, frozenset[Cell]] = {}
+    if grid.height:
+        block_cells = {
+            model.geom(name).id: frozenset(voxels) for name, _, _, voxels in voxel_boxes(grid, cfg)
+        }
+        pillar_cells = {g: min(voxels) for g, voxels in block_cells.items()}
+    else:
+        pillar_cells = {model.geom(pillar_name(c)).id: c for c in sorted(grid.obstacles)}
     names = {g: model.geom(g).name for g in range(model.ngeom)}
     goal_mocap = int(model.body_mocapid[model.body(GOAL_BODY).id])
     movers = tuple(
@@ -181,6 +275,8 @@ def build_scene(grid: GridMap, config: SceneConfig | None = None) -> Scene:
         hover_ctrl,
         names,
         movers,
+        block_cells,
+        Layers.of(grid, cfg),
     )
 
 
@@ -197,13 +293,25 @@ def _hover_key(airframe: str) -> tuple[np.ndarray, np.ndarray]:
 
 def _add_pillars(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
     half = 0.5 * cfg.pillar_height  # type: ignore[operator]
-    for cell in sorted(grid.obstacles):
+    for cell in sorted(grid.obstacles) if not grid.height else ():
         x, y = cell_centre(cell, cfg.cell_size)
         spec.worldbody.add_geom(
             name=pillar_name(cell),
             type=mujoco.mjtGeom.mjGEOM_CYLINDER,
             size=[cfg.pillar_radius, half, 0.0],
             pos=[x, y, half],
+            material="pillar",
+        )
+
+
+def _add_boxes(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
+    """A 3D map's obstacle boxes (voxel_boxes), in the pillars' material."""
+    for name, centre, half, _ in voxel_boxes(grid, cfg):
+        spec.worldbody.add_geom(
+            name=name,
+            type=mujoco.mjtGeom.mjGEOM_BOX,
+            size=list(half),
+            pos=list(centre),
             material="pillar",
         )
 
@@ -226,7 +334,8 @@ def _add_movers(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
 def _add_goal(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
     """A mocap body (moved at reset) with a pad on the floor and a beacon at flight altitude."""
     x, y = cell_centre(grid.goal, cfg.cell_size)
-    body = spec.worldbody.add_body(name=GOAL_BODY, mocap=True, pos=[x, y, 0.0])
+    lift = flight_altitude(grid.goal, cfg) - cfg.altitude  # a 3D goal's pad floats below it
+    body = spec.worldbody.add_body(name=GOAL_BODY, mocap=True, pos=[x, y, lift])
     visual = {"contype": 0, "conaffinity": 0, "group": 2, "material": "goal"}
     body.add_geom(
         name="goal_pad",
@@ -259,10 +368,10 @@ def _look_at(eye: list[float], target: list[float]) -> list[float]:
     return quat.tolist()
 
 
-def _add_cameras(spec: mujoco.MjSpec, span: float, cfg: SceneConfig) -> None:
+def _add_cameras(spec: mujoco.MjSpec, span: float, cfg: SceneConfig, tallest: float) -> None:
     c = 0.5 * span
     fovy = 45.0
-    top_h = 1.15 * c / math.tan(math.radians(fovy / 2)) + cfg.pillar_height  # type: ignore[operator]
+    top_h = 1.15 * c / math.tan(math.radians(fovy / 2)) + tallest
     spec.worldbody.add_camera(name="top", pos=[c, c, top_h], quat=[1, 0, 0, 0], fovy=fovy)
     eye = [c, c - 1.05 * span, 0.95 * span + cfg.altitude]
     spec.worldbody.add_camera(
@@ -275,7 +384,8 @@ def _attach_drone(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig) -> None:
     child = mujoco.MjSpec.from_file(str(MODELS_DIR / airframe.model_file))
     child.option.timestep = cfg.timestep  # the scene's rate, not the model file's
     x, y = cell_centre(grid.start, cfg.cell_size)
-    frame = spec.worldbody.add_frame(pos=[x, y, cfg.altitude - 1.0])  # the body sits at z = 1
+    z = flight_altitude(grid.start, cfg)
+    frame = spec.worldbody.add_frame(pos=[x, y, z - 1.0])  # the body sits at z = 1
     body = frame.attach_body(child.body(airframe.body), DRONE_PREFIX, "")
     # trackcom keeps the offset to the drone and the orientation fixed: a chase view from the south
     offset = [0.0, -2.5 * cfg.cell_size, 1.5 * cfg.cell_size]
