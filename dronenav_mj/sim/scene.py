@@ -61,11 +61,11 @@ class SceneConfig:
 
     def __post_init__(self) -> None:
         get_airframe(self.airframe)
+        for name in ("cell_size", "altitude", "timestep"):
+            _check_positive(name, getattr(self, name))
         if self.layer_height is None:
             object.__setattr__(self, "layer_height", self.cell_size)
         _check_positive("layer_height", self.layer_height)
-        for name in ("cell_size", "altitude", "timestep"):
-            _check_positive(name, getattr(self, name))
         if self.pillar_radius is None:
             object.__setattr__(self, "pillar_radius", 0.3 * self.cell_size)
         if self.pillar_height is None:
