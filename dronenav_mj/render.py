@@ -6,6 +6,7 @@ envs, which draw with it; the video layer sits above training and evaluation).
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 from collections.abc import Sequence
@@ -193,29 +194,61 @@ def grid_cell_pixels(grid: GridMap, width: int, height: int) -> int:
 # ---------------------------------------------------------------- text overlay
 
 
+@functools.lru_cache(maxsize=8)
+def _overlay_font(size: int) -> Any:
+    from PIL import ImageFont
+
+    return ImageFont.load_default(size=size)
+
+
+@functools.lru_cache(maxsize=512)
+def _text_width(size: int, line: str) -> float:
+    return float(_overlay_font(size).getlength(line))
+
+
+@functools.lru_cache(maxsize=256)
+def _text_mask(size: int, line: str) -> tuple[Any, int, int]:
+    """The line's ink as an L image, with the offset of its draw origin inside that image.
+
+    Pasting white through it is what drawing the text does (both blend the ink by the glyph
+    mask), so a line shown on many frames is laid out and rasterised once."""
+    from PIL import Image, ImageDraw
+
+    left, top, right, bottom = _overlay_font(size).getbbox(line)
+    ox, oy = size + max(0, -int(left)), size + max(0, -int(top))
+    mask = Image.new("L", (ox + int(right) + size, oy + int(bottom) + size), 0)
+    ImageDraw.Draw(mask).text((ox, oy), line, font=_overlay_font(size), fill=255)
+    return mask, ox, oy
+
+
 def draw_overlay(
     frame: np.ndarray, lines: Sequence[str], origin: tuple[int, int] = (0, 0)
 ) -> np.ndarray:
     """A copy of `frame` with `lines` of text on a translucent dark box at `origin` (x, y)."""
-    from PIL import Image, ImageDraw, ImageFont
+    from PIL import Image, ImageDraw
 
-    h, w = frame.shape[:2]
+    out = np.array(frame, dtype=np.uint8, order="C")
+    h, w = out.shape[:2]
     size = max(9, min(h, w) // 28)
-    font = ImageFont.load_default(size=size)
-    img = Image.fromarray(np.ascontiguousarray(frame)).convert("RGBA")
+    pad, gap = max(3, size // 3), max(1, size // 5)
+    box_w = int(max((_text_width(size, line) for line in lines), default=0)) + 2 * pad
+    box_h = len(lines) * (size + gap) - gap + 2 * pad
+    x0, y0 = (int(v) for v in origin)
+    # only the box and the text's ink (within a font size of it) change: compose that corner
+    left, top = max(0, x0), max(0, y0)
+    right, bottom = min(w, x0 + box_w + 1 + size), min(h, y0 + box_h + 1 + size)
+    if left >= right or top >= bottom:
+        return out
+    img = Image.fromarray(out[top:bottom, left:right]).convert("RGBA")
     layer = Image.new("RGBA", img.size, (0, 0, 0, 0))
     draw = ImageDraw.Draw(layer)
-    pad, gap = max(3, size // 3), max(1, size // 5)
-    widths = [draw.textlength(line, font=font) for line in lines]
-    box_w = int(max(widths, default=0)) + 2 * pad
-    box_h = len(lines) * (size + gap) - gap + 2 * pad
-    x0, y0 = origin
-    draw.rectangle([x0, y0, x0 + box_w, y0 + box_h], fill=(0, 0, 0, 150))
+    bx, by = x0 - left, y0 - top
+    draw.rectangle([bx, by, bx + box_w, by + box_h], fill=(0, 0, 0, 150))
     for i, line in enumerate(lines):
-        draw.text(
-            (x0 + pad, y0 + pad + i * (size + gap)), line, font=font, fill=(255, 255, 255, 255)
-        )
-    return np.asarray(Image.alpha_composite(img, layer).convert("RGB"))
+        mask, ox, oy = _text_mask(size, line)
+        layer.paste((255, 255, 255, 255), (bx + pad - ox, by + pad + i * (size + gap) - oy), mask)
+    out[top:bottom, left:right] = np.asarray(Image.alpha_composite(img, layer).convert("RGB"))
+    return out
 
 
 # ---------------------------------------------------------------- MuJoCo frames
@@ -265,6 +298,8 @@ class MujocoFrames:
         finally:
             vis.offwidth, vis.offheight, quality.offsamples = saved
         self._mjtRndFlag = mujoco.mjtRndFlag
+        self._scratch = mujoco.MjvGeom()
+        self._trail_cache: list[tuple[Any, ...]] = []
 
     @property
     def cameras(self) -> list[str]:
@@ -305,15 +340,47 @@ class MujocoFrames:
     def _draw_trail(self, scene: Any, points: Sequence[Sequence[float]]) -> None:
         import mujoco
 
-        zero3, eye9 = np.zeros(3), np.eye(3).ravel()
-        pts = np.asarray(points, dtype=np.float64)
-        for p0, p1 in zip(pts[:-1], pts[1:]):
-            if scene.ngeom >= scene.maxgeom:
+        line, geoms, rgba = mujoco.mjtGeom.mjGEOM_LINE, scene.geoms, TRAIL_RGBA
+        init, cache = mujoco.mjv_initGeom, self._trail_cache
+        kept: list[tuple[Any, ...]] = []
+        ngeom, room = scene.ngeom, min(scene.maxgeom, scene.ngeom + len(points) - 1)
+        start = tuple(points[0])
+        for i in range(1, len(points)):
+            if ngeom >= room:
                 break
-            geom = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, zero3, zero3, eye9, TRAIL_RGBA)
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_LINE, TRAIL_WIDTH, p0, p1)
-            scene.ngeom += 1
+            end = tuple(points[i])
+            # a trail grows at its end: the segments drawn last frame are mostly drawn again
+            seg = cache[i - 1] if i - 1 < len(cache) else None
+            if seg is None or seg[0] != start or seg[1] != end:
+                seg = (start, end, *self._segment(start, end))
+            kept.append(seg)
+            init(geoms[ngeom], line, seg[2], seg[3], seg[4], rgba)
+            ngeom += 1
+            start = end
+        scene.ngeom = ngeom
+        self._trail_cache = kept
+
+    def _segment(
+        self, p0: Sequence[float], p1: Sequence[float]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(size, pos, mat) that `mjv_connector` gives a trail line from p0 to p1."""
+        import mujoco
+
+        geom = self._scratch
+        zero3, eye9 = np.zeros(3), np.eye(3).ravel()
+        mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_LINE, zero3, zero3, eye9, TRAIL_RGBA)
+        mujoco.mjv_connector(
+            geom,
+            mujoco.mjtGeom.mjGEOM_LINE,
+            TRAIL_WIDTH,
+            np.asarray(p0, dtype=np.float64),
+            np.asarray(p1, dtype=np.float64),
+        )
+        return (
+            np.array(geom.size, dtype=np.float64),
+            np.array(geom.pos, dtype=np.float64),
+            np.array(geom.mat, dtype=np.float64).ravel(),
+        )
 
     def close(self) -> None:
         """Free the GL context."""

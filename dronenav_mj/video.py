@@ -34,6 +34,8 @@ GRID_ACTION_SECONDS = 0.25
 """Video time one grid-world action takes (the grid env's render_fps is 4)."""
 MAX_FPS = 100
 """The controller ticks at 100 Hz, so no video can sample the flight faster."""
+Finish = Callable[[np.ndarray], np.ndarray]
+"""A last touch on a frame before it is stored (a text overlay), run in the writer thread."""
 MAX_GIF_FPS = 50
 """GIF delays are whole centiseconds, and viewers slow down delays under 2 cs."""
 TRAIL_STEP = 0.02
@@ -80,8 +82,9 @@ class VideoWriter:
 
     A GIF stores a run of identical frames as one frame shown for their summed duration (every
     GIF encoder does), so `stored_frames` can be below `frames`; the timeline is unchanged.
-    MP4 frames are encoded in a writer thread (ffmpeg runs while the caller renders the next
-    frames; the pipe write releases the GIL), at most `QUEUE_FRAMES` frames behind.
+    MP4 frames are finished (`append`'s `finish`, e.g. a text overlay) and handed to ffmpeg in a
+    writer thread, at most `QUEUE_FRAMES` frames behind, while the caller renders the next ones:
+    PIL, the pipe write and ffmpeg's encoding run beside MuJoCo's rendering.
     """
 
     QUEUE_FRAMES = 32
@@ -98,7 +101,9 @@ class VideoWriter:
         self.stored_frames = 0
         self._gif: list[Any] = []
         self._writer: Any = None
-        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(self.QUEUE_FRAMES)
+        self._queue: queue.Queue[tuple[np.ndarray, Finish | None, int] | None] = queue.Queue(
+            self.QUEUE_FRAMES
+        )
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         if self.kind == "mp4":
@@ -122,16 +127,33 @@ class VideoWriter:
             self._thread.start()
 
     def _encode(self) -> None:
-        """The writer thread: frames from the queue into ffmpeg until None."""
+        """The writer thread: frames from the queue, finished, into ffmpeg until None."""
         while True:
-            frame = self._queue.get()
-            if frame is None:
+            item = self._queue.get()
+            if item is None:
                 return
             if self._error is None:
                 try:
-                    self._writer.append_data(frame)
+                    frame, finish, copies = item
+                    frame = self._finished(frame, finish)
+                    for _ in range(copies):
+                        self._writer.append_data(frame)
                 except BaseException as exc:  # reported by the next append or close
                     self._error = exc
+
+    def _finished(self, frame: np.ndarray, finish: Finish | None) -> np.ndarray:
+        """`finish(frame)`, checked to be a frame of this video."""
+        if finish is not None:
+            frame = finish(frame)
+            self._check(frame)
+        return frame
+
+    def _check(self, frame: np.ndarray) -> None:
+        if frame.shape != (self.height, self.width, 3) or frame.dtype != np.uint8:
+            raise ValueError(
+                f"frame of shape {frame.shape} {frame.dtype}, "
+                f"expected ({self.height}, {self.width}, 3) uint8"
+            )
 
     def _join(self) -> None:
         """Wait for the writer thread to encode what is queued; re-raise its error."""
@@ -143,23 +165,30 @@ class VideoWriter:
             error, self._error = self._error, None
             raise error
 
-    def append(self, frame: np.ndarray) -> None:
-        """Add one (height, width, 3) uint8 frame."""
-        if frame.shape != (self.height, self.width, 3) or frame.dtype != np.uint8:
-            raise ValueError(
-                f"frame of shape {frame.shape} {frame.dtype}, "
-                f"expected ({self.height}, {self.width}, 3) uint8"
-            )
+    def append(
+        self,
+        frame: np.ndarray,
+        finish: Finish | None = None,
+        copies: int = 1,
+        owned: bool = False,
+    ) -> None:
+        """Add a (height, width, 3) uint8 frame `copies` times, as `finish(frame)` if given.
+
+        `finish` returns the frame to store (the same shape) and runs in the writer thread for
+        an MP4; `owned=True` hands `frame` over (the caller will not change it), saving a copy.
+        """
+        self._check(frame)
         if self._error is not None:
             self._join()
         if self._writer is not None:
-            self._queue.put(frame.copy())  # the renderer reuses its buffer
+            self._queue.put((frame if owned else frame.copy(), finish, copies))
         else:
             from PIL import Image
 
             # palette images now (as the GIF encoder would make them): a third of the memory
-            self._gif.append(Image.fromarray(frame).convert("P", palette=Image.Palette.ADAPTIVE))
-        self.frames += 1
+            shown = Image.fromarray(self._finished(frame, finish))
+            self._gif.extend([shown.convert("P", palette=Image.Palette.ADAPTIVE)] * copies)
+        self.frames += copies
 
     def _gif_durations(self) -> list[int]:
         # GIF delays are whole centiseconds: round the frame ends, not each frame, so no drift
@@ -289,10 +318,11 @@ class _Film:
         ]
 
     def emit(self, frame: np.ndarray, t: float, copies: int = 1) -> None:
-        """Append a frame (`copies` times) with the overlay."""
-        shown = draw_overlay(frame, self.lines(t), (self.panel_x, 0))
-        for _ in range(copies):
-            self.writer.append(shown)
+        """Append a frame of our own (`copies` times) with the overlay, drawn by the writer."""
+        lines, origin = self.lines(t), (self.panel_x, 0)
+        self.writer.append(
+            frame, lambda f: draw_overlay(f, lines, origin), copies=copies, owned=True
+        )
 
 
 class _GridView:

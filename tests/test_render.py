@@ -81,6 +81,40 @@ def test_overlay_writes_text_without_changing_the_size():
     assert (out[:30, :60] != 200).any() and (out[90:, 100:] == 200).all()
 
 
+def whole_frame_overlay(frame, lines, origin):
+    """draw_overlay's picture made the plain way: the whole frame composed with a full layer."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    h, w = frame.shape[:2]
+    size = max(9, min(h, w) // 28)
+    font = ImageFont.load_default(size=size)
+    img = Image.fromarray(frame).convert("RGBA")
+    layer = Image.new("RGBA", img.size, (0, 0, 0, 0))
+    draw = ImageDraw.Draw(layer)
+    pad, gap = max(3, size // 3), max(1, size // 5)
+    box_w = int(max((draw.textlength(t, font=font) for t in lines), default=0)) + 2 * pad
+    box_h = len(lines) * (size + gap) - gap + 2 * pad
+    x0, y0 = origin
+    draw.rectangle([x0, y0, x0 + box_w, y0 + box_h], fill=(0, 0, 0, 150))
+    for i, line in enumerate(lines):
+        xy = (x0 + pad, y0 + pad + i * (size + gap))
+        draw.text(xy, line, font=font, fill=(255, 255, 255, 255))
+    return np.asarray(Image.alpha_composite(img, layer).convert("RGB"))
+
+
+@pytest.mark.parametrize(
+    "size,origin", [((640, 480), (0, 0)), ((200, 90), (120, 0)), ((64, 48), (-5, 3))]
+)
+def test_overlay_is_the_whole_frame_composite_pixel_for_pixel(size, origin):
+    rng = np.random.default_rng(sum(size))
+    frame = rng.integers(0, 256, (size[1], size[0], 3), dtype=np.uint8)
+    for t in (0.0, 0.03, 12.5, 0.03):  # new lines and lines seen before (cached)
+        lines = ["astar", f"ep 1/2  t {t:.2f}s", "step 4  down", "reward -0.04", "gjpqy |[]"]
+        assert np.array_equal(
+            draw_overlay(frame, lines, origin), whole_frame_overlay(frame, lines, origin)
+        )
+
+
 # ---------------------------------------------------------------- MuJoCo frames
 
 
@@ -289,3 +323,15 @@ def test_frames_draw_the_flown_trail(quad):
         return int(((img[..., 0] > 180) & (img[..., 1] > 150) & (img[..., 2] < 120)).sum())
 
     assert yellow(plain) == 0 and yellow(traced) > 40
+
+
+def test_a_trail_drawn_again_and_grown_is_drawn_as_by_a_fresh_renderer(quad):
+    quad.reset(seed=0)
+    trail = [(0.5 + 0.1 * i, 0.5 + 0.05 * i * i, 1.0) for i in range(12)]
+    frames = MujocoFrames(quad.model, quad.data, 160, 120, "overview")
+    shown = [frames.render(trail=t) for t in (trail[:6], trail[:9], trail[:9], trail[3:], trail)]
+    frames.close()
+    for t, img in zip((trail[:6], trail[:9], trail[:9], trail[3:], trail), shown):
+        fresh = MujocoFrames(quad.model, quad.data, 160, 120, "overview")
+        assert np.array_equal(fresh.render(trail=t), img)
+        fresh.close()

@@ -82,6 +82,26 @@ def test_gif_reads_back_with_every_frame(tmp_path, tiny_map):
     assert total_ms == pytest.approx(1000 * result["frames"] / 10, abs=10)
 
 
+@pytest.mark.parametrize("suffix", [".mp4", ".gif"])
+def test_writer_finishes_frames_and_repeats_them(tmp_path, suffix):
+    from dronenav_mj.video import VideoWriter
+
+    base = np.zeros((32, 48, 3), dtype=np.uint8)
+    with VideoWriter(tmp_path / f"v{suffix}", 10, 48, 32) as writer:
+        writer.append(base, lambda f: f + 200, copies=3)
+        writer.append(base)
+    assert writer.frames == 4
+    frames = iio.mimread(tmp_path / f"v{suffix}")
+    shade = [int(np.asarray(f)[..., :3].mean()) for f in frames]
+    assert shade[0] > 150 and shade[-1] < 30
+    assert len(frames) == (4 if suffix == ".mp4" else 2)  # a GIF stores a run as one frame
+    with pytest.raises(ValueError, match="expected \\(32, 48, 3\\) uint8"):
+        with VideoWriter(tmp_path / f"w{suffix}", 10, 48, 32) as writer:
+            writer.append(base, lambda f: f[:16])
+            writer.append(base)
+    assert not (tmp_path / f"w{suffix}").exists()
+
+
 def test_physics_video_samples_the_flight_at_the_video_rate(tmp_path, tiny_map):
     fps = 10
     out = tmp_path / "flight.mp4"
