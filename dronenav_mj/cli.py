@@ -128,11 +128,16 @@ def _set_help(parser: argparse.ArgumentParser) -> None:
 
 def _profile_text(name: str) -> str:
     """What a reproduce profile runs, in a few words."""
+    from dronenav_mj.experiments.multi import multi_text
     from dronenav_mj.experiments.reproduce import PROFILES
 
     p = PROFILES[name]
+    if not p.paper:
+        return multi_text(p.multi) if p.multi else p.name
     extras = [f"{p.random_maps} random map{'s' * (p.random_maps != 1)}"] if p.random_maps else []
     extras.append("the DQN family" if p.family else "no DQN-family ablations")
+    if p.multi:
+        extras.append(f"the multi-drone section ({multi_text(p.multi)})")
     return f"{p.seeds} seeds x {p.episodes} episodes on {p.map}, {', '.join(extras)}"
 
 
@@ -365,7 +370,9 @@ def build_parser() -> argparse.ArgumentParser:
         dest="profile",
         choices=list(PROFILES),
         help=f"a profile by name (tiny: {_profile_text('tiny')}, a smoke test; stochastic: "
-        "only the stochastic, non-stationary section, which --full includes)",
+        "only the stochastic, non-stationary section, which --full includes; multi: only the "
+        f"multi-drone section, which --full includes: {_profile_text('multi')}; multi-tiny: "
+        "its smoke test)",
     )
     from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE
 

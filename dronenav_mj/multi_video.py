@@ -18,8 +18,13 @@ def record_flight(
     size: tuple[int, int] = (640, 480),
     camera: str = "overview",
     seed: int = 0,
+    policy: Sequence[Any] | None = None,
 ) -> dict[str, Any]:
-    """Fly joint actions (row t, drone i) in a MultiQuadEnv and write the frames to MP4 or GIF."""
+    """Fly joint actions (row t, drone i) in a MultiQuadEnv and write the frames to MP4 or GIF.
+
+    With `policy` (one agent per drone) the drones fly its greedy actions until none is left
+    and `joint` is ignored.
+    """
     out = Path(out)
     check_video_args(out, fps, size)
     frames = MujocoFrames(env.model, env.data, size[0], size[1], camera)
@@ -28,16 +33,25 @@ def record_flight(
         with VideoWriter(out, fps, *size) as writer:
             sampler = TickSampler(env.data, fps, lambda t: writer.append(frames.render()))
             env.tick_hook = sampler
-            env.reset(seed=seed)
+            obs, _ = env.reset(seed=seed)
             sampler.restart()
             writer.append(frames.render())
-            for row in joint:
-                if not env.agents:
-                    break
-                acts = {
-                    a: int(row[i]) for i, a in enumerate(env.possible_agents) if a in env.agents
-                }
-                infos.append(env.step(acts)[4])
+            rows = iter(joint) if policy is None else None
+            while env.agents:
+                if rows is None:
+                    acts = {
+                        a: int(policy[env.possible_agents.index(a)].act(obs[a], explore=False))  # type: ignore[index]
+                        for a in env.agents
+                    }
+                else:
+                    row = next(rows, None)
+                    if row is None:
+                        break
+                    acts = {
+                        a: int(row[i]) for i, a in enumerate(env.possible_agents) if a in env.agents
+                    }
+                obs, _, _, _, info = env.step(acts)
+                infos.append(info)
             writer.append(frames.render())
             count = writer.frames
     finally:

@@ -27,7 +27,12 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("dronenav_mj.sim", "dronenav_mj.render"),
     ("dronenav_mj.envs",),
     ("dronenav_mj.agents",),
-    ("dronenav_mj.train", "dronenav_mj.lockstep", "dronenav_mj.multi_train"),
+    (
+        "dronenav_mj.train",
+        "dronenav_mj.lockstep",
+        "dronenav_mj.multi_train",
+        "dronenav_mj.multi_run",
+    ),
     ("dronenav_mj.evaluate", "dronenav_mj.multi_rollout"),
     ("dronenav_mj.video", "dronenav_mj.plots", "dronenav_mj.multi_video", "dronenav_mj.watch"),
     ("dronenav_mj.experiments",),
@@ -39,7 +44,7 @@ io (atomic files, checkpoints), stats (estimators), numerics (kernel pinning, th
 record), runlog (live metrics and TensorBoard files) and docstrings (config field docs) need
 nothing of the package, so they sit at the bottom; mapf (multi-agent plans) and scenarios (.scen files) work on maps alone; render
 draws frames from maps and MuJoCo models, beside sim, so the envs can render; lockstep and
-multi_train are training loops, multi_rollout an episode loop, multi_video and watch (the
+multi_train are training loops (multi_run a multi-drone run directory), multi_rollout an episode loop, multi_video and watch (the
 browser viewer) show flights.
 
 The package itself (`dronenav_mj/__init__.py`) is the public entry, above every layer: it

@@ -122,6 +122,10 @@ def aggregate(results: list[dict], profile: Any) -> dict[str, Any]:
         from dronenav_mj.experiments import stochastic
 
         sections["stochastic"] = stochastic.aggregate(results, profile.stochastic)
+    if getattr(profile, "multi", None) is not None:
+        from dronenav_mj.experiments.multi import aggregate_multi
+
+        sections["multi"] = aggregate_multi(results)
     return {
         **sections,
         "grid_physics_disagreements": grid_physics_disagreements(results),
@@ -241,6 +245,10 @@ def write_report(
         from dronenav_mj.experiments.stochastic import report_lines
 
         lines += report_lines(out, payload)
+    if payload.get("multi") is not None:
+        from dronenav_mj.experiments import multi
+
+        lines += multi.report_lines(out, payload, video)
     if payload["errors"]:
         lines += ["", "## Failed trials", ""]
         lines += [f"- `{e['name']}`: {e['error']}" for e in payload["errors"]]

@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from dronenav_mj.experiments.multi import MultiSection, trial_specs
 from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE, EvalSpec, Trial, run_trials
 from dronenav_mj.experiments.stochastic import StochasticSpec
 
@@ -63,12 +64,39 @@ class Profile:
     """Whether the paper's sections run (head to head, fair, random maps, physics, family)."""
     stochastic: StochasticSpec | None = None
     """The stochastic, non-stationary section (experiments/stochastic.py; None: not run)."""
+    multi: MultiSection | None = None
+    """The multi-drone section (experiments/multi.py; None: not run)."""
 
 
 STOCHASTIC = StochasticSpec(
     seeds=10, episodes=500, eval_every=25, eval_episodes=20, physics_episodes=5, eval_steps=100
 )
 """The stochastic section of `--profile stochastic` and `--full`."""
+MULTI = MultiSection()
+"""The multi-drone section of `--profile multi` and `--full` (budgets in its defaults)."""
+MULTI_TINY = MultiSection(
+    maps=("physics5",),
+    agents=(2,),
+    seeds=1,
+    episodes={"shared-dqn": 150, "iql": 600},
+    max_episode_steps=30,
+)
+"""A seconds-long multi-drone section with real training (`--profile multi-tiny`, the tests)."""
+_SECTION_ONLY = dict(
+    seeds=1,
+    episodes=1,
+    eval_every=0,
+    heldout=0,
+    other_maps=(),
+    random_maps=0,
+    physics_episodes=0,
+    wind=0.0,
+    gust=0.0,
+    family=False,
+    sb3=False,
+    paper=False,
+)
+"""The paper's fields of a profile that runs only a section."""
 
 
 PROFILES = {
@@ -118,6 +146,7 @@ PROFILES = {
         family=True,
         family_seeds=3,
         stochastic=STOCHASTIC,
+        multi=MULTI,
     ),
     "stochastic": Profile(
         name="stochastic",
@@ -135,6 +164,8 @@ PROFILES = {
         paper=False,
         stochastic=STOCHASTIC,
     ),
+    "multi": Profile(name="multi", multi=MULTI, **_SECTION_ONLY),  # type: ignore[arg-type]
+    "multi-tiny": Profile(name="multi-tiny", multi=MULTI_TINY, **_SECTION_ONLY),  # type: ignore[arg-type]
 }
 
 SB3_MISSING = (
@@ -180,6 +211,10 @@ def build_trials(profile: Profile, with_algos: tuple[str, ...] = ()) -> list[Tri
     if profile.stochastic is not None:
         extra = tuple(a for a in with_algos if a not in profile.stochastic.algos)
         trials += stochastic.build_trials(profile.stochastic, extra)
+    elif with_algos and not profile.paper:
+        raise ValueError(f"--with-algo: the {profile.name} profile runs no head-to-head trials")
+    if profile.multi is not None:
+        trials += [Trial(name, run, tags=tags) for name, run, tags in trial_specs(profile.multi)]
     return trials
 
 

@@ -103,6 +103,10 @@ def run_trial(trial_dict: dict[str, Any], out_dir: str) -> dict[str, Any]:
 
 
 def _train_and_evaluate(trial: Trial, run_dir: Path) -> dict[str, Any]:
+    if trial.run.get("task") == "multi":
+        from dronenav_mj.experiments.multi import run_multi_trial
+
+        return run_multi_trial(trial.name, trial.run, trial.tags, run_dir)
     cfg = _trial_config(trial)
     if cfg.algo == "sb3-dqn":
         from dronenav_mj.experiments.sb3_reference import train_sb3
@@ -524,6 +528,7 @@ def _cost(dicts: list[dict], unit: list[int]) -> float:
             weight
             * float(run.get("episodes", 1))
             * (20.0 if run.get("world") == "physics" else 1.0)
+            * float((run.get("multi") or {}).get("agents") or 1)
         )
     return total
 
