@@ -11,6 +11,10 @@ goal, one per time step, waits repeated.
 `cbs` is Conflict-Based Search (Sharon et al. 2015), optimal in sum of costs; `prioritized`
 plans drones one after another around the earlier ones (fast, complete for no instance, not
 optimal); `joint_optimum` is a brute-force Dijkstra over joint states, for tiny instances.
+
+Moving obstacles (`mover:` lines, `GridMap.movers_at`) count as pillars that move: a step that
+meets a mover (its next cell, or a swap with it) is never taken, so every solver plans around
+them in space and time.
 """
 
 from __future__ import annotations
@@ -75,11 +79,19 @@ def can_hold(grid: GridMap, cell: Cell) -> bool:
     return x == 0 or y == 0 or x == grid.size - 1 or y == grid.size - 1
 
 
-def successors(grid: GridMap, cell: Cell, allow_wait: bool = False) -> list[Cell]:
-    """The cells a drone in `cell` can be in after one collision-free step (itself if it can wait)."""
+def successors(
+    grid: GridMap, cell: Cell, allow_wait: bool = False, t: int | None = None
+) -> list[Cell]:
+    """The cells a drone in `cell` can be in after one collision-free step (itself if it can wait).
+
+    With `t`, the step taken at time t on a mover map: moves that meet a mover (its cell at
+    t + 1, or a swap with it: `GridMap.mover_hit`) are left out, as pillars are.
+    """
     out = list(grid.neighbours(cell))
     if allow_wait or can_hold(grid, cell):
         out.append(cell)
+    if t is not None and grid.movers:
+        out = [c for c in out if grid.mover_hit(cell, c, t) is None]
     return out
 
 
@@ -145,9 +157,12 @@ def check_plan(
             raise ValueError(f"drone {k}: path does not run from {s} to {g}")
         if g in path[:-1]:
             raise ValueError(f"drone {k}: path passes its goal before it ends")
-        for a, b in zip(path, path[1:]):
+        for t, (a, b) in enumerate(zip(path, path[1:])):
             if tuple(b) not in successors(grid, tuple(a), allow_wait):
                 raise ValueError(f"drone {k}: illegal step {a} -> {b}")
+            hit = grid.mover_hit(tuple(a), tuple(b), t)
+            if hit is not None:
+                raise ValueError(f"drone {k}: step {a} -> {b} at t={t} meets mover {hit}")
     hit = first_conflict(paths)
     if hit is not None:
         i, j, kind, t = hit
@@ -213,19 +228,31 @@ def space_time_astar(
     allow_wait: bool = False,
     avoid: frozenset[tuple[Cell, int]] = frozenset(),
 ) -> Path | None:
-    """The earliest-arriving path that breaks no constraint (ties: fewest `avoid` cells), or None."""
+    """The earliest-arriving path that breaks no constraint (ties: fewest `avoid` cells), or None.
+
+    On a mover map no step meets a mover (`successors` at its time); the movers' period L
+    makes the search space (cell, time up to the last constraint, then time mod L) finite.
+    """
     if start not in dist:
         return None
     horizon = constraints.horizon
     vertex, edge = constraints.vertex, constraints.edge
+    timed = bool(grid.movers)
+    period = grid.period
+
+    def key_of(c: Cell, t: int) -> tuple[Cell, int]:
+        # past the last constraint only the cell (and the movers' phase) matters
+        if t <= horizon:
+            return c, t
+        return c, horizon + 1 + ((t - horizon - 1) % period if timed else 0)
+
     tie = itertools.count()
-    # past the last constraint only the cell matters, so later times share one key
     best = {(start, 0): 0}
     parent: dict[tuple[Cell, int], tuple[Cell, int] | None] = {(start, 0): None}
     heap = [(dist[start], 0, 0, next(tie), start, 0)]
     while heap:
         _, bumps, _, _, cell, t = heapq.heappop(heap)
-        key = (cell, min(t, horizon + 1))
+        key = key_of(cell, t)
         if best[key] < t:
             continue
         if cell == goal:
@@ -236,10 +263,10 @@ def space_time_astar(
                 node = parent[node]
             return path[::-1]
         nt = t + 1
-        for nxt in successors(grid, cell, allow_wait):
+        for nxt in successors(grid, cell, allow_wait, t if timed else None):
             if (nxt, nt) in vertex or (cell, nxt, nt) in edge:
                 continue
-            nkey = (nxt, min(nt, horizon + 1))
+            nkey = key_of(nxt, nt)
             if best.get(nkey, 1 << 30) <= nt:
                 continue
             best[nkey] = nt
@@ -389,23 +416,29 @@ def joint_optimum(
     allow_wait: bool = False,
     max_states: int = 2_000_000,
 ) -> int | None:
-    """Minimum sum of costs by Dijkstra over joint states (tiny instances only); None if none."""
-    start = tuple(starts)
+    """Minimum sum of costs by Dijkstra over joint states (tiny instances only); None if none.
+
+    A joint state is every drone's cell (None once gone) and, on a mover map, the movers' phase.
+    """
+    timed = bool(grid.movers)
+    start = (0, tuple(starts))
     best = {start: 0}
     tie = itertools.count()
     heap = [(0, next(tie), start)]
     while heap:
-        cost, _, state = heapq.heappop(heap)
-        if cost > best[state]:
+        cost, _, (phase, state) = heapq.heappop(heap)
+        if cost > best[(phase, state)]:
             continue
         if all(c is None for c in state):
             return cost
         active = [c for c in state if c is not None]
-        options = [successors(grid, c, allow_wait) if c is not None else [None] for c in state]
+        at = phase if timed else None
+        options = [successors(grid, c, allow_wait, at) if c is not None else [None] for c in state]
         for after in itertools.product(*options):
             if step_conflicts(state, after):
                 continue
-            nxt = tuple(None if c == g else c for c, g in zip(after, goals))
+            cells = tuple(None if c == g else c for c, g in zip(after, goals))
+            nxt = ((phase + 1) % grid.period, cells)
             ncost = cost + len(active)
             if ncost < best.get(nxt, 1 << 30):
                 if len(best) >= max_states:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dronenav_mj.mapf import NoPlan, prioritized
+from dronenav_mj.mapf import prioritized
 from dronenav_mj.maps import Cell, GridMap, load_map
 
 SCEN_VERSION = "version 1"
@@ -104,17 +104,21 @@ def random_scenario(
     cells = sorted(grid.reachable_from(grid.start))
     if agents > len(cells) - 1:
         raise ValueError(f"{agents} drones do not fit {len(cells)} connected free cells")
+    movers = set(grid.movers_at(0))
+    free = [c for c in cells if c not in movers]  # no drone starts where a mover stands
+    if agents > len(free):
+        raise ValueError(f"{agents} drones do not fit {len(free)} free start cells")
     rng = np.random.default_rng(seed)
     for _ in range(tries):
-        starts = [cells[int(i)] for i in rng.choice(len(cells), agents, replace=False)]
+        starts = [free[int(i)] for i in rng.choice(len(free), agents, replace=False)]
         goals = [cells[int(i)] for i in rng.choice(len(cells), agents, replace=False)]
         if any(s == g for s, g in zip(starts, goals)):
             continue
         try:
             prioritized(grid, starts, goals, allow_wait)
-        except NoPlan:
+            return Scenario(grid.with_start_goal(starts[0], goals[0]), tuple(starts), tuple(goals))
+        except ValueError:  # NoPlan, or a pair only a hover reaches past the movers
             continue
-        return Scenario(grid.with_start_goal(starts[0], goals[0]), tuple(starts), tuple(goals))
     raise ValueError(f"no solvable {agents}-drone scenario on {grid.name or 'the map'}")
 
 

@@ -170,7 +170,11 @@ def test_bad_actions():
     assert rew == {"drone_0": -0.1, "drone_1": -0.1}
 
 
-def test_mover_maps_are_refused():
-    grid = parse_text("....\n....\n....\n....\nagent: 0,0 3,3\nmover: 2,1 2,2\n")
-    with pytest.raises(ValueError, match="movers are not supported with several drones"):
-        dronenav_mj.parallel_env(map=grid)
+def test_a_mover_hits_a_hovering_drone_in_both_worlds():
+    grid = parse_text("....\n....\n....\n....\nagent: 2,2 0,0\nagent: 0,3 3,3\nmover: 2,1 2,2\n")
+    for world in ("grid", "physics"):
+        env = dronenav_mj.parallel_env(map=grid, world=world, allow_wait=True)
+        env.reset(seed=0)
+        *_, info = env.step({"drone_0": 4, "drone_1": 4})  # the mover enters (2, 2)
+        assert info["drone_0"]["collision_with"] == ["mover0"], world
+        assert info["drone_0"]["cell"] == (2, 2) and not info["drone_1"]["collision"], world

@@ -11,6 +11,12 @@ drones added:
 - `relative`: the single drone's 8 values, then for the `nearest` closest other drones
   (Manhattan distance, ties by index) `(dx, dy)/(N−1)` and 1, zeros for missing ones;
 - `patch`: the single drone's `patch`, then a second k×k channel with the other drones.
+
+On a mover map (`mover:` lines) the single drone's observation already holds the movers
+(occupied cells at step t, the `patch` mover channel, the phase (t mod L)/L last), and a
+mover counts as a pillar that moves: a drone that meets one (its next cell, or a swap with
+it, `GridMap.mover_hit`) collides, `info["collision_with"]` naming it (`mover0`, ...), and
+drops out of the step before the drones are compared.
 """
 
 from __future__ import annotations
@@ -34,7 +40,7 @@ from dronenav_mj.envs.grid_vector import (
     GridLookup,
 )
 from dronenav_mj.mapf import HOVER
-from dronenav_mj.maps import GridMap
+from dronenav_mj.maps import GridMap, mover_name
 from dronenav_mj.scenarios import RANDOM, Scenario, load_scenario, random_scenario
 
 AGENT_PREFIX = "drone_"
@@ -77,10 +83,6 @@ class MultiTask:
         self.random = scen is not None and str(scen) == RANDOM
         self.scenario: Scenario = load_scenario(map, scen, agents, seed, allow_wait)
         self.grid = self.scenario.grid
-        if self.grid.movers:
-            raise ValueError(
-                f"{self.grid.name or 'map'}: movers are not supported with several drones"
-            )
         self.k = self.scenario.agents
         self.task = mdp.NavTask(
             self.grid, obs_mode, reward, max_episode_steps, patch_size=patch_size
@@ -100,15 +102,32 @@ class MultiTask:
         self.reward_by_code = np.array(
             [*(mdp.outcome_reward(self.reward, o) for o in CODE_OUTCOMES), 0.0]
         )
-        size = mdp.obs_size(obs_mode, patch_size)
-        size += {"paper": 0, "relative": 3 * nearest, "patch": patch_size**2}[obs_mode]
+        self.has_movers = bool(self.grid.movers)
+        base = mdp.obs_size(obs_mode, patch_size, self.has_movers)
+        size = base + {"paper": 0, "relative": 3 * nearest, "patch": patch_size**2}[obs_mode]
         self.observation_space = spaces.Box(-1.0, 1.0, (size,), dtype=np.float32)
         self.action_space = spaces.Discrete(5 if allow_wait else 4)
         self.obs_scale = np.ones(size)
-        self.obs_scale[: len(self.task.obs_scale)] = self.task.obs_scale
+        self.obs_scale[:base] = self.task.obs_scale
         if obs_mode == "relative":
-            self.obs_scale[8::3] = self.grid.size - 1
-            self.obs_scale[9::3] = self.grid.size - 1
+            self.obs_scale[base::3] = self.grid.size - 1
+            self.obs_scale[base + 1 :: 3] = self.grid.size - 1
+        self.mover_names = [mover_name(i) for i in range(len(self.grid.movers))]
+        self._hover_hit = self._hover_hits()
+
+    def _hover_hits(self) -> np.ndarray:
+        """The mover that enters each cell during the step at phase p, or -1: [p, cell]."""
+        n = self.grid.size
+        out = np.full((self.grid.period, n * n), -1, dtype=np.intp)
+        for p in range(self.grid.period if self.has_movers else 0):
+            for m, (x, y) in enumerate(self.grid.movers_at(p + 1)):
+                if out[p, y * n + x] < 0:
+                    out[p, y * n + x] = m
+        return out
+
+    def phase(self, steps: np.ndarray) -> np.ndarray | None:
+        """The movers' phase t mod L of copies at step `steps` (None on a map without movers)."""
+        return np.asarray(steps) % self.grid.period if self.has_movers else None
 
     def flat(self, cells: tuple) -> np.ndarray:
         """Flat indices of (x, y) cells."""
@@ -133,12 +152,25 @@ class MultiTask:
         base = self.reward_by_code[code]
         return base + self.reward.distance_shaping * (d_before - d_after), base, d_after
 
-    def observe(self, cells: np.ndarray, present: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        """Observations (B, K, D) of drones at `cells`; the others seen are the `present` ones."""
+    def observe(
+        self,
+        cells: np.ndarray,
+        present: np.ndarray,
+        goals: np.ndarray,
+        steps: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Observations (B, K, D) of drones at `cells` at step `steps` (B,) of their copies;
+        the others seen are the `present` ones."""
         b, k = cells.shape
         lk = self.lookup
         n = self.grid.size
-        base = lk.observe(cells.reshape(-1), lk.x[goals].reshape(-1), lk.y[goals].reshape(-1))
+        phase = None
+        if self.has_movers:
+            at = np.zeros(b, dtype=np.intp) if steps is None else self.phase(steps)
+            phase = np.repeat(at, k)
+        base = lk.observe(
+            cells.reshape(-1), lk.x[goals].reshape(-1), lk.y[goals].reshape(-1), phase=phase
+        )
         base = base.reshape(b, k, -1)
         occ = np.zeros((b, n * n), dtype=bool)
         rows = np.repeat(np.arange(b), k).reshape(b, k)
@@ -190,17 +222,33 @@ class MultiTask:
         return patch
 
     def step_codes(
-        self, cells: np.ndarray, present: np.ndarray, actions: np.ndarray, goals: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The grid rules: outcome code, cell after and the drone-drone hit matrix (B, K, K)."""
+        self,
+        cells: np.ndarray,
+        present: np.ndarray,
+        actions: np.ndarray,
+        goals: np.ndarray,
+        steps: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The grid rules: outcome code, cell after, the drone-drone hit matrix (B, K, K) and
+        the mover each drone met (-1: none), for the step taken at step `steps` (B,)."""
         lk = self.lookup
         hover = actions == HOVER
         move = cells * 4 + np.where(hover, 0, actions)
         nxt = np.where(hover, cells, lk.next_cell[move])
-        code = np.where(hover, MOVE, lk.move_code[move])
+        mover = np.full(cells.shape, -1, dtype=np.intp)
+        if self.has_movers:
+            at = self.phase(np.zeros(cells.shape[0], dtype=np.intp) if steps is None else steps)
+            p = np.broadcast_to(np.asarray(at)[:, None], cells.shape)
+            row = move + p * (4 * lk.n * lk.n)
+            code = np.where(hover, MOVE, lk.phase_code[row])
+            mover = np.where(hover, self._hover_hit[p, cells], lk.phase_hit[row])
+            code = np.where(mover >= 0, COLLISION, code)
+        else:
+            code = np.where(hover, MOVE, lk.move_code[move])
         code = np.where((code == MOVE) & (nxt == goals), GOAL, code)
         code = np.where(present, code, RESET)
-        return self.drone_conflicts(cells, nxt, code)
+        mover = np.where(present, mover, -1)
+        return (*self.drone_conflicts(cells, nxt, code), mover)
 
     def drone_conflicts(
         self, cells: np.ndarray, nxt: np.ndarray, code: np.ndarray
@@ -224,10 +272,13 @@ class MultiTask:
         code = np.where(hit.any(axis=2), COLLISION, code)
         return code, nxt, hit
 
-    def collision_with(self, code: np.ndarray, hit: np.ndarray) -> list[str]:
-        """What one drone (its code, its row of the hit matrix) collided with: drones or a pillar."""
+    def collision_with(self, code: np.ndarray, hit: np.ndarray, mover: int = -1) -> list[str]:
+        """What one drone (its code, its row of the hit matrix, the mover it met) collided with:
+        drones, a mover or a pillar."""
         if code != COLLISION:
             return []
+        if mover >= 0:
+            return [self.mover_names[mover]]
         drones = [self.names[j] for j in np.flatnonzero(hit)]
         return drones or [PILLAR]
 

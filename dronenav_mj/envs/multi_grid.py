@@ -5,8 +5,9 @@ drones in one cell after the step) or a swap conflict (two drones exchange cells
 collision for each drone in it (the collision reward, terminated, `info["collision_with"]`
 names the other drones); pillars, off-grid moves and step costs are the single drone's; a drone
 reaching its goal gets the goal reward and leaves the map; an episode ends when no drone is
-left or at the time limit. A drone that flies into a pillar is out of the step before the
-others are compared, so it conflicts with no drone; two swapping drones meet on their edge, so
+left or at the time limit. Movers (`mover:` lines) count as pillars that move (a drone that
+meets one collides; `info["collision_with"]` names it). A drone that flies into a pillar or a
+mover is out of the step before the others are compared, so it conflicts with no drone; two swapping drones meet on their edge, so
 neither takes part in a vertex conflict in the cell it was heading for.
 """
 
@@ -32,7 +33,8 @@ class MultiGridVectorEnv:
 
     `step(actions)` takes (B, K) ints and returns observations (B, K, D), rewards, terminated
     and truncated (B, K) and an info dict of (B, K) arrays; `info["stepped"]` marks the drones
-    whose transition counts (present before the step, in a copy that was not being reset).
+    whose transition counts (present before the step, in a copy that was not being reset);
+    `info["mover"]` the mover each drone met (-1: none).
     """
 
     def __init__(self, num_envs: int = 1, autoreset: bool = True, **task_kwargs: Any) -> None:
@@ -68,7 +70,7 @@ class MultiGridVectorEnv:
 
     def observe(self) -> np.ndarray:
         """The current observation of every drone (B, K, D)."""
-        return self.task.observe(self.cells, self.present, self.goals)
+        return self.task.observe(self.cells, self.present, self.goals, self.steps)
 
     def step(
         self, actions: np.ndarray
@@ -87,7 +89,7 @@ class MultiGridVectorEnv:
             )
         resetting = self.done.copy() if self.autoreset else np.zeros(self.num_envs, bool)
         stepped = self.present & ~resetting[:, None]
-        code, nxt, hit = self.task.step_codes(self.cells, stepped, a, self.goals)
+        code, nxt, hit, mover = self.task.step_codes(self.cells, stepped, a, self.goals, self.steps)
         reward, base, d_after = self.task.rewards(code, self.dist, nxt, self.goals)
         terminated = (code == GOAL) | (code == COLLISION)
         self.cells = np.where(stepped, nxt, self.cells)
@@ -103,6 +105,7 @@ class MultiGridVectorEnv:
             "off_grid": code == OFF_GRID,
             "drone_collision": hit.any(axis=2),
             "hit": hit,
+            "mover": mover,
             "code": code,
             "reward_outcome": base,
         }
@@ -148,8 +151,11 @@ class MultiGridEnv(MultiDroneEnv):
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
         joint = self._joint_action(actions)
         obs, reward, term, trunc, info = self.core.step(joint[None])
-        code, hit = info["code"][0], info["hit"][0]
-        hits = [self.task.collision_with(int(code[i]), hit[i]) for i in range(self.task.k)]
+        code, hit, mover = info["code"][0], info["hit"][0], info["mover"][0]
+        hits = [
+            self.task.collision_with(int(code[i]), hit[i], int(mover[i]))
+            for i in range(self.task.k)
+        ]
         return self._step_dicts(
             obs[0],
             reward[0],
@@ -169,6 +175,8 @@ class MultiGridEnv(MultiDroneEnv):
             ["#" if (x, y) in grid.obstacles else "." for x in range(grid.size)]
             for y in range(grid.size)
         ]
+        for x, y in grid.movers_at(int(self.core.steps[0])) if grid.movers else ():
+            rows[y][x] = "m"
         lk = self.task.lookup
         for i in range(self.task.k):
             if self.core.present[0, i]:

@@ -10,6 +10,10 @@ contact of a drone ends its episode as a collision: a drone–drone contact for 
 A drone that collides, reaches its goal (settled in its goal cell) or becomes unstable (NaN,
 a MuJoCo warning, tilt beyond 80°; truncated with `info["unstable"]`) leaves the scene at once:
 its geoms stop colliding and it is parked off the map. Rotor downwash is not modelled.
+
+Movers (`mover:` lines) are the single drone's mocap pillars (`sim.movers`): they glide to
+their next cells over the first `MOVER_TIME` of every step, which lasts at least that long;
+touching one is a collision, named in `info["collision_with"]` (`mover0`, ...).
 """
 
 from __future__ import annotations
@@ -35,6 +39,7 @@ from dronenav_mj.envs.multi_core import (
 from dronenav_mj.mapf import HOVER
 from dronenav_mj.maps import Cell, GridMap
 from dronenav_mj.sim.control import ControlGains, QuadController
+from dronenav_mj.sim.movers import MoverTrack, min_ticks
 from dronenav_mj.sim.multi_scene import build_multi_scene
 from dronenav_mj.sim.rules import CONTROL_SUBSTEPS, MAX_TILT_DEG, SETTLE_POSITION, SETTLE_SPEED
 from dronenav_mj.sim.scene import FLOOR, SceneConfig, cell_centre
@@ -92,6 +97,11 @@ class MultiQuadEnv(MultiDroneEnv):
                 f"max_action_time must be at least {self.control_dt} s, got {max_action_time!r}"
             )
         self.max_ticks = max(1, round(max_action_time / self.control_dt))
+        self._min_ticks = min_ticks(sc.grid, max_action_time, self.control_dt)
+        self._movers: MoverTrack | None = None
+        if sc.grid.movers:
+            self._movers = MoverTrack(sc.grid, self.scene.mover_mocaps, cfg.cell_size)
+        self._mover_geoms = self.scene.mover_geoms or {}
         single = self.scene.single
         self.controllers = [
             QuadController(single.model, single.drone_body, gains, self.control_dt)
@@ -134,6 +144,8 @@ class MultiQuadEnv(MultiDroneEnv):
             gx, gy = cell_centre(goal, self.cell_size)
             d.mocap_pos[self.scene.goal_mocaps[i]] = (gx, gy, 0.0)
             self.controllers[i].reset()
+        if self._movers is not None:
+            self._movers.place(d.mocap_pos, 0)
         mujoco.mj_forward(m, d)
         self.cells = self.task.flat(sc.starts)
         self.goals = self.task.flat(sc.goals)
@@ -160,6 +172,8 @@ class MultiQuadEnv(MultiDroneEnv):
             tx, ty = cell_centre((x, y) if hold[i] else (x + dx, y + dy), self.cell_size)
             targets[i] = (tx, ty, self.altitude)
         self._targets = targets
+        if self._movers is not None:
+            self._movers.start(self.steps)
         flight = self._fly(flying, hold, targets)
         code = np.full(k, RESET, dtype=np.int64)
         after = self.cells.copy()
@@ -187,9 +201,10 @@ class MultiQuadEnv(MultiDroneEnv):
         for i in np.flatnonzero(flying & ~self.present):
             self._park(i)
         measured = flight["pos"].copy()
-        show = (
-            flying & ~unstable & ~((code == COLLISION) & np.isin(after, list(self._pillar_flat())))
-        )
+        hits = [c or [] for c in flight["crash"]]
+        on_pillar = np.isin(after, list(self._pillar_flat()))
+        on_mover = np.array([any(h in self.task.mover_names for h in hit) for hit in hits])
+        show = flying & ~unstable & ~((code == COLLISION) & (on_pillar | on_mover))
         obs = self._observe(self.cells, measured, show)
         extra = [
             {
@@ -200,7 +215,6 @@ class MultiQuadEnv(MultiDroneEnv):
             }
             for i in range(k)
         ]
-        hits = [c or [] for c in flight["crash"]]
         return self._step_dicts(obs, reward, terminated, truncated, code, after, base, hits, extra)
 
     # ------------------------------------------------------------ physics of one step
@@ -241,7 +255,7 @@ class MultiQuadEnv(MultiDroneEnv):
             active &= still
             if not active.any() or tick == self.max_ticks:
                 break
-            if not all_hold and settled[active].all():
+            if not all_hold and settled[active].all() and tick >= self._min_ticks:
                 break
             for i in np.flatnonzero(active):
                 tx, ty, tz = targets[i]
@@ -249,6 +263,8 @@ class MultiQuadEnv(MultiDroneEnv):
                 ctrl[4 * i : 4 * i + 4] = self.controllers[i].command(
                     qi[0], qi[1], qi[2], qi, vi, tx, ty, tz
                 )
+            if self._movers is not None:
+                self._movers.move(d.mocap_pos, (tick + 1) * self.control_dt)
             mujoco.mj_step(m, d, CONTROL_SUBSTEPS)
             self._hold_parked(flying & ~active)
             tick += 1
@@ -280,6 +296,8 @@ class MultiQuadEnv(MultiDroneEnv):
                 hits = crash[mine] if crash[mine] is not None else []
                 if other_drone >= 0:
                     label = names[other_drone]
+                elif other_geom in self._mover_geoms:
+                    label = self.task.mover_names[self._mover_geoms[other_geom]]
                 elif other_geom in self.scene.pillar_cells:
                     label = PILLAR
                     x, y = self.scene.pillar_cells[other_geom]
@@ -325,7 +343,8 @@ class MultiQuadEnv(MultiDroneEnv):
 
     def _observe(self, cells: np.ndarray, measured: np.ndarray, show: np.ndarray) -> np.ndarray:
         """MultiTask's observations with each shown drone's position terms set from `measured`."""
-        obs = self.task.observe(cells[None], self.present[None], self.goals[None])[0]
+        steps = np.array([self.steps])
+        obs = self.task.observe(cells[None], self.present[None], self.goals[None], steps)[0]
         lk, n = self.task.lookup, self.task.grid.size
         for i in np.flatnonzero(show):
             u = measured[i, 0] / self.cell_size - 0.5

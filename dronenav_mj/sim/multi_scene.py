@@ -3,7 +3,8 @@
 `build_multi_scene` takes the single scene's spec (`sim.scene.build_spec`), removes its drone
 and goal marker, and attaches `models/quadrotor.xml` once per drone with `MjSpec` under the
 prefixes `drone_0/`, `drone_1/`, ...; drone i's canopy and goal pad share a colour. Drone geoms
-collide with each other, the pillars and the floor. Layout (checked): drone i's free joint is
+collide with each other, the pillars, the movers (the single scene's mocap pillars) and the
+floor. Layout (checked): drone i's free joint is
 qpos[7i:7i+7], qvel[6i:6i+6], its motors actuators 4i..4i+3. Rotor downwash between drones is
 not modelled: MuJoCo applies no aerodynamic force from one body on another.
 """
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from dronenav_mj.maps import Cell, GridMap
+from dronenav_mj.maps import Cell, GridMap, mover_name
 from dronenav_mj.sim.scene import (
     DRONE_BODY,
     GOAL_BODY,
@@ -59,6 +60,10 @@ class MultiScene:
     """Collision geom ids of each drone."""
     pillar_cells: dict[int, Cell]
     goal_mocaps: np.ndarray
+    mover_mocaps: tuple[int, ...] = ()
+    """Mocap index of each mover's body (the map's mover order)."""
+    mover_geoms: dict[int, int] | None = None
+    """Mover index of each mover geom id."""
 
 
 def build_multi_scene(
@@ -115,4 +120,9 @@ def build_multi_scene(
             raise AssertionError("unexpected multi-drone model layout")
     pillars = {model.geom(pillar_name(c)).id: c for c in sorted(grid.obstacles)}
     mocaps = np.array([model.body_mocapid[model.body(f"goal_{i}").id] for i in range(k)])
-    return MultiScene(model, single, bodies, geom_drone, drone_geoms, pillars, mocaps)
+    movers = range(len(grid.movers))
+    mover_mocaps = tuple(int(model.body_mocapid[model.body(mover_name(i)).id]) for i in movers)
+    mover_geoms = {int(model.geom(mover_name(i)).id): i for i in movers}
+    return MultiScene(
+        model, single, bodies, geom_drone, drone_geoms, pillars, mocaps, mover_mocaps, mover_geoms
+    )
