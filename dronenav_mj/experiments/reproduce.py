@@ -83,9 +83,6 @@ MULTI_TINY = MultiSection(
 )
 """A seconds-long multi-drone section with real training (`--profile multi-tiny`, the tests)."""
 _SECTION_ONLY = dict(
-    seeds=1,
-    episodes=1,
-    eval_every=0,
     heldout=0,
     other_maps=(),
     random_maps=0,
@@ -153,19 +150,20 @@ PROFILES = {
         seeds=STOCHASTIC.seeds,
         episodes=STOCHASTIC.episodes,
         eval_every=STOCHASTIC.eval_every,
-        heldout=0,
-        other_maps=(),
-        random_maps=0,
-        physics_episodes=0,
-        wind=0.0,
-        gust=0.0,
-        family=False,
-        sb3=False,
-        paper=False,
         stochastic=STOCHASTIC,
+        **_SECTION_ONLY,  # type: ignore[arg-type]
     ),
-    "multi": Profile(name="multi", multi=MULTI, **_SECTION_ONLY),  # type: ignore[arg-type]
-    "multi-tiny": Profile(name="multi-tiny", multi=MULTI_TINY, **_SECTION_ONLY),  # type: ignore[arg-type]
+    **{
+        name: Profile(
+            name=name,
+            seeds=section.seeds,
+            episodes=max(section.episodes.values()),
+            eval_every=0,
+            multi=section,
+            **_SECTION_ONLY,  # type: ignore[arg-type]
+        )
+        for name, section in (("multi", MULTI), ("multi-tiny", MULTI_TINY))
+    },
 }
 
 SB3_MISSING = (
