@@ -16,7 +16,7 @@ TINY = StochasticSpec(
     eval_every=6,
     eval_episodes=3,
     physics_episodes=2,
-    eval_steps=10,
+    max_steps=10,
     settings=(Setting("movers", "random:5:0.2:3:1"), Setting("slip", "physics5", 0.2)),
 )
 TINY_PROFILE = replace(PROFILES["stochastic"], name="stochastic-test", stochastic=TINY)
@@ -40,6 +40,7 @@ def test_the_section_runs_every_algorithm_on_equal_terms():
         runs = [t for t in trials if t.tags["setting"] == setting.name]
         assert {t.run["map"] for t in runs} == {setting.map}
         assert {t.run["env"].get("slip", 0.0) for t in runs} == {setting.slip}
+        assert {t.run["env"]["max_episode_steps"] for t in runs} == {spec.max_steps}
         assert {(t.tags["algo"], t.tags["seed"]) for t in runs} == {
             (a, s) for a in spec.algos for s in range(spec.seeds)
         }
@@ -49,7 +50,7 @@ def test_the_section_runs_every_algorithm_on_equal_terms():
 
 @pytest.mark.parametrize(
     "field,value",
-    [("seeds", 0), ("episodes", True), ("physics_episodes", 9), ("eval_steps", -1)],
+    [("seeds", 0), ("episodes", True), ("physics_episodes", 9), ("max_steps", -1)],
 )
 def test_a_bad_spec_is_one_line(field, value):
     with pytest.raises(ValueError, match=field):
@@ -104,7 +105,7 @@ def test_the_evaluations_are_seeded_episode_by_episode(tiny_run):
     assert len(grid["outcomes"]) == TINY.eval_episodes
     assert len(physics["outcomes"]) == TINY.physics_episodes
     assert all(o in ("success", "collision", "timeout", "unstable") for o, _ in grid["outcomes"])
-    assert all(n <= TINY.eval_steps for _, n in grid["outcomes"])
+    assert all(n <= TINY.max_steps for _, n in grid["outcomes"])
 
 
 def test_lockstep_groups_give_the_same_section(tiny_run, tmp_path):

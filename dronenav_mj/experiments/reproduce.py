@@ -69,7 +69,7 @@ class Profile:
 
 
 STOCHASTIC = StochasticSpec(
-    seeds=10, episodes=500, eval_every=25, eval_episodes=20, physics_episodes=5, eval_steps=100
+    seeds=10, episodes=500, eval_every=25, eval_episodes=20, physics_episodes=5, max_steps=100
 )
 """The stochastic section of `--profile stochastic` and `--full`."""
 MULTI = MultiSection()

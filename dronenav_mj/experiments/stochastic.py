@@ -77,8 +77,9 @@ class StochasticSpec:
     """Seeded greedy episodes per run in the grid (seeds 0 … eval_episodes − 1)."""
     physics_episodes: int
     """The first of those episodes flown again in MuJoCo, for the agreement."""
-    eval_steps: int
-    """Time limit of the evaluation episodes, the same in both worlds."""
+    max_steps: int
+    """Time limit of every episode, in training and in both worlds' evaluations (the env's
+    default is 4·N² = 400; a lower one caps what a policy that wanders costs)."""
     settings: tuple[Setting, ...] = SETTINGS
     """The worlds the section runs in."""
     algos: tuple[str, ...] = ALGOS
@@ -87,7 +88,7 @@ class StochasticSpec:
     """The observation of every run (with the phase on mover maps)."""
 
     def __post_init__(self) -> None:
-        for name in ("seeds", "episodes", "eval_every", "eval_episodes", "eval_steps"):
+        for name in ("seeds", "episodes", "eval_every", "eval_episodes", "max_steps"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(
@@ -105,19 +106,15 @@ class StochasticSpec:
 def build_trials(spec: StochasticSpec, with_algos: tuple[str, ...] = ()) -> list[Trial]:
     """Every trial of the section: each algorithm × setting × seed, the same budget and evals."""
     trials = []
+    evals = [EvalSpec("grid", episodes=spec.eval_episodes, seeded=True)]
+    if spec.physics_episodes:
+        evals.append(
+            EvalSpec("physics", world="physics", episodes=spec.physics_episodes, seeded=True)
+        )
     for setting in spec.settings:
-        limit = {"max_episode_steps": spec.eval_steps}
-        evals = [EvalSpec("grid", episodes=spec.eval_episodes, env=limit, seeded=True)]
-        if spec.physics_episodes:
-            evals.append(
-                EvalSpec(
-                    "physics",
-                    world="physics",
-                    episodes=spec.physics_episodes,
-                    env=limit,
-                    seeded=True,
-                )
-            )
+        env: dict[str, Any] = {"max_episode_steps": spec.max_steps}
+        if setting.slip:
+            env["slip"] = setting.slip
         for algo in (*spec.algos, *with_algos):
             for s in range(spec.seeds):
                 run = dict(
@@ -126,7 +123,7 @@ def build_trials(spec: StochasticSpec, with_algos: tuple[str, ...] = ()) -> list
                     episodes=spec.episodes,
                     seed=s,
                     obs_mode=spec.obs,
-                    env={"slip": setting.slip} if setting.slip else {},
+                    env=env,
                 )
                 tags = dict(group=GROUP, setting=setting.name, algo=algo, obs=spec.obs, seed=s)
                 trials.append(
@@ -287,8 +284,9 @@ def report_lines(out: Path, payload: dict[str, Any]) -> list[str]:
         f"{spec['episodes']} training episodes each, `{spec['obs']}` observation (the phase added "
         "on mover maps), every algorithm with its defaults. Settings: "
         + "; ".join(f"**{s.name}** {s.describe()}" for s in settings)
-        + f". Greedy evaluation: {spec['eval_episodes']} seeded episodes in the grid "
-        f"(episode i reset with seed i, at most {spec['eval_steps']} steps); the first "
+        + f". Every episode, in training and in evaluation, ends after at most "
+        f"{spec['max_steps']} steps. Greedy evaluation: {spec['eval_episodes']} seeded episodes "
+        "in the grid (episode i reset with seed i); the first "
         f"{spec['physics_episodes']} flown again in MuJoCo with the same seeds (the same slips).",
         "",
         "| setting | algorithm | runs | greedy success | greedy return | path / A* (IQM, 95% CI) "
