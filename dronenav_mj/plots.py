@@ -542,7 +542,8 @@ def fly_greedy(run: Run, max_steps: int | None = None) -> dict[str, Any]:
     """Fly the run's greedy agent in the physics world; per-tick positions and pillar clearance."""
     from dronenav_mj.agents.registry import load_agent
     from dronenav_mj.evaluate import agent_policy
-    from dronenav_mj.sim.scene import cell_centre
+    from dronenav_mj.sim.rules import box_distance
+    from dronenav_mj.sim.scene import cell_centre, voxel_boxes
     from dronenav_mj.train import env_from_config
 
     agent_file = run.path / "agent.pt"
@@ -556,7 +557,7 @@ def fly_greedy(run: Run, max_steps: int | None = None) -> dict[str, Any]:
     size = float(base.cell_size)
     radius = float(base.scene.config.pillar_radius)
     pillars = np.array(
-        [cell_centre(c, size) for c in sorted(grid.obstacles)], dtype=np.float64
+        [cell_centre(c, size) for c in sorted(grid.obstacles) if not grid.height], dtype=np.float64
     ).reshape(-1, 2)
     body = int(base.scene.drone_body)
     drone_radius = _drone_radius(base)
@@ -564,12 +565,14 @@ def fly_greedy(run: Run, max_steps: int | None = None) -> dict[str, Any]:
     cap = max_steps or max(20, 4 * (len(best) - 1 if best else grid.size))
     times: list[float] = []
     xy: list[tuple[float, float]] = []
+    heights: list[float] = []
     action_ends: list[float] = []
 
     def sample(_env: Any = None) -> None:
         p = base.data.xpos[body]
         times.append(float(base.data.time))
         xy.append((float(p[0]), float(p[1])))
+        heights.append(float(p[2]))
 
     previous = base._tick_hook
     try:
@@ -599,7 +602,12 @@ def fly_greedy(run: Run, max_steps: int | None = None) -> dict[str, Any]:
         else f"stopped after {steps} steps"
     )
     pts = np.asarray(xy, dtype=np.float64)
-    if len(pillars):
+    if grid.height:  # a stack's boxes: the 3D distance to the nearest box surface
+        boxes = voxel_boxes(grid, base.scene.config)
+        lo = np.array([np.subtract(c, h) for _, c, h, _ in boxes]).reshape(-1, 3)
+        hi = np.array([np.add(c, h) for _, c, h, _ in boxes]).reshape(-1, 3)
+        clearance = box_distance(lo, hi, np.column_stack([pts.reshape(-1, 2), heights]))
+    elif len(pillars):
         d = np.sqrt(((pts[:, None, :] - pillars[None, :, :]) ** 2).sum(axis=2)).min(axis=1)
         clearance = d - radius
     else:
@@ -633,6 +641,7 @@ def plot_flight(group: Group, path: Path) -> Path:
     grid = run.grid
     f = fly_greedy(run)
     c = f["cell_size"]
+    obstacle = "box (3D)" if grid.height else "pillar"
     fig, (ax, ax2) = _figure(11.0, 5.2, ncols=2)
     # the map in cell units; world metres are (cell + 0.5)·c
     _draw_map(ax, grid, grid.start, grid.goal, radius=f["pillar_radius"] / c)
@@ -650,13 +659,15 @@ def plot_flight(group: Group, path: Path) -> Path:
         lc.set_array(np.where(np.isfinite(clear[:-1]), clear[:-1], top))
         lc.set_clim(0.0, max(top, 1e-3))
         ax.add_collection(lc)
-        fig.colorbar(lc, ax=ax, shrink=0.8, label="clearance to nearest pillar (m)")
+        fig.colorbar(lc, ax=ax, shrink=0.8, label=f"clearance to nearest {obstacle} (m)")
     ax.plot([], [], color="#3b528b", lw=2.2, label="flown x–y")
     ax.legend(loc="lower right", fontsize=7)
     ax.set_title(f"{group.key[0]} flown in MuJoCo: {f['outcome']}", fontsize=10)
     ax.set_xlabel(f"x (cell; 1 cell = {c:g} m)", fontsize=8)
     t = f["t"] - (f["t"][0] if len(f["t"]) else 0.0)
-    ax2.plot(t, f["clearance"], color=group.color, lw=1.4, label="drone centre to pillar surface")
+    ax2.plot(
+        t, f["clearance"], color=group.color, lw=1.4, label=f"drone centre to {obstacle} surface"
+    )
     ax2.axhline(f["drone_radius"], color="#d62728", ls="--", lw=1.0, label="drone radius (contact)")
     t0 = f["t"][0] if len(f["t"]) else 0.0
     for end in f["action_ends"]:

@@ -219,9 +219,15 @@ class Boxes:
         lo, hi = self.near(start)
         if not len(lo):
             return math.inf
-        pts = np.stack([np.asarray(xs), np.asarray(ys), np.asarray(zs)], axis=1)[:, None, :]
-        gap = np.maximum(np.maximum(lo - pts, pts - hi), 0.0)
-        return float(np.sqrt((gap * gap).sum(axis=2)).min())
+        pts = np.stack([np.asarray(xs), np.asarray(ys), np.asarray(zs)], axis=1)
+        return float(box_distance(lo, hi, pts).min())
+
+
+def box_distance(lo: np.ndarray, hi: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Distance from each of (m, 3) points to the nearest of the boxes with (k, 3) corners."""
+    p = np.asarray(points, dtype=np.float64)[:, None, :]
+    gap = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+    return np.sqrt((gap * gap).sum(axis=2)).min(axis=1, initial=np.inf)
 
 
 # ---------------------------------------------------------------- one flight's outcome
