@@ -14,6 +14,7 @@ from dronenav_mj import mdp
 from dronenav_mj.agents.base import EnvSpec
 from dronenav_mj.agents.registry import make_agent
 from dronenav_mj.envs.grid import GridNavEnv
+from dronenav_mj.envs.grid_vector import GridNavVectorEnv
 from dronenav_mj.maps import astar_path, load_map, parse_text, path_actions
 
 GRID = parse_text(OVER, name="over")
@@ -87,3 +88,37 @@ def test_agents_learn_the_detour_over_the_wall(algo, mode, episodes):
     assert success and moves == 10
     assert mdp.ASCEND in actions and mdp.DESCEND in actions
     assert sum(r["success"] for r in rows[-50:]) >= 20
+
+
+@pytest.mark.parametrize("mode", mdp.OBS_MODES)
+@pytest.mark.parametrize("start_goal", ["fixed", "random"])
+def test_the_vector_env_replays_grid_nav_env_on_a_3d_map(mode, start_goal):
+    grid = load_map("random3d:6:3:0.25:2")
+    vec = GridNavVectorEnv(4, grid, obs_mode=mode, start_goal=start_goal, max_episode_steps=30)
+    assert vec.single_action_space == gym.spaces.Discrete(6)
+    singles = [GridNavEnv(grid, obs_mode=mode, max_episode_steps=30) for _ in range(4)]
+    obs, info = vec.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for i, env in enumerate(singles):
+        start, goal = tuple(info["cell"][i]), tuple(info["goal"][i])
+        first, _ = env.reset(options={"start": start, "goal": goal})
+        assert np.array_equal(first, obs[i])
+    outcomes = set()
+    for _ in range(60):
+        actions = rng.integers(0, 6, size=4)
+        obs, reward, terminated, truncated, info = vec.step(actions)
+        for i, env in enumerate(singles):
+            if not info.get("_is_success", np.zeros(4, bool))[i]:  # reset (NEXT_STEP): replay it
+                env.reset(options={"start": tuple(info["cell"][i]), "goal": tuple(info["goal"][i])})
+                continue
+            o, r, te, tr, inf = env.step(int(actions[i]))
+            assert np.array_equal(o, obs[i]) and (r, te, tr) == (
+                reward[i],
+                terminated[i],
+                truncated[i],
+            )
+            assert tuple(info["cell"][i]) == inf["cell"]
+            outcomes.add(inf["outcome"])
+            if inf["collision"]:
+                assert info["collision_with"][i] == inf["collision_with"]
+    assert {mdp.MOVE, mdp.COLLISION, mdp.OFF_GRID} <= outcomes

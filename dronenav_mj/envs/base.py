@@ -158,17 +158,18 @@ class NavVectorEnv(VectorEnv):
         raise ValueError(f"seed must be an integer, a list of {b} seeds or None, got {seed!r}")
 
     def _option_xy(self, options: dict, key: str) -> np.ndarray | None:
-        """A start/goal option as a (B, 2) integer array (None if absent)."""
+        """A start/goal option as a (B, 2) integer array ((B, 3) on a 3D map; None if absent)."""
         if key not in options:
             return None
         value = np.asarray(options[key])
-        b = self.num_envs
-        if value.dtype.kind not in "iu" or value.shape not in ((2,), (b, 2)):
+        b, d = self.num_envs, self.grid.dims
+        if value.dtype.kind not in "iu" or value.shape not in ((d,), (b, d)):
+            cell = "(x, y)" if d == 2 else "(x, y, z)"
             raise ValueError(
-                f"reset option {key!r} must be an integer (x, y) or an array of shape ({b}, 2), "
+                f"reset option {key!r} must be an integer {cell} or an array of shape ({b}, {d}), "
                 f"got {options[key]!r}"
             )
-        return np.broadcast_to(value, (b, 2))
+        return np.broadcast_to(value, (b, d))
 
     def _check_steppable(self) -> None:
         """RuntimeError before the first reset, or when DISABLED autoreset left a copy done."""

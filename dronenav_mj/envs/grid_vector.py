@@ -35,7 +35,7 @@ from gymnasium.vector import AutoresetMode
 from dronenav_mj import mdp
 from dronenav_mj.envs.base import NavVectorEnv
 from dronenav_mj.envs.vector_info import check_actions, masked, restore, snapshot
-from dronenav_mj.maps import HOVER, Cell, GridMap, mover_name, pillar_name
+from dronenav_mj.maps import HOVER, Cell, GridMap, mover_name, obstacle_name
 
 # Outcome codes, ordered so that `code <= COLLISION` means "terminated"; RESET marks a copy whose
 # step call only resets it (NEXT_STEP autoreset): no reward, no step info.
@@ -63,6 +63,9 @@ ALLOWED_PAIRS_LIMIT = 1 << 22
 class GridLookup:
     """Per-map lookup arrays over flat cell indices c = y·N + x: moves, outcomes, observations.
 
+    On a 3D map (H layers) c = (z·N + y)·N + x, there are six moves, the coordinate arrays hold
+    (x, y, z) and the goal-dependent observation terms take the goal's z too (`gz`).
+
     With A actions, move tables are indexed A·c + a. On a mover map (period L) the outcome
     and observation tables hold L phases one after the other: outcome of (c, a) at phase p at
     index p·A·N² + A·c + a, the observation of c at phase p at row p·N² + c.
@@ -78,22 +81,28 @@ class GridLookup:
         mdp.check_obs_mode(mode, patch_size)
         n = grid.size
         self.n = n
+        self.height = h = grid.height
         self.mode = mode
-        self.actions = k = mdp.n_actions(allow_wait)
+        self.actions = k = mdp.n_actions(allow_wait, bool(h))
         self.movers = bool(grid.movers)
         self.period = grid.period
-        cells = np.arange(n * n, dtype=np.intp)
+        self.cell_count = n * n * (h or 1)
+        cells = np.arange(self.cell_count, dtype=np.intp)
         self.x = cells % n
-        self.y = cells // n
-        self.xy = np.stack([self.x, self.y], axis=1).astype(np.int64)
+        self.y = (cells // n) % n
+        self.z = cells // (n * n)
+        coords = [self.x, self.y, self.z] if h else [self.x, self.y]
+        self.xy = np.stack(coords, axis=1).astype(np.int64)
+        """Coordinates of every cell, (x, y), or (x, y, z) on a 3D map."""
         occ = grid.occupancy()
         self.obstacle = occ.reshape(-1)
-        nxt = np.empty((n * n, k), dtype=np.intp)
-        code = np.empty((n * n, k), dtype=np.int8)
-        for a, (dx, dy) in enumerate(mdp.MOVES):
-            nx, ny = self.x + dx, self.y + dy
-            inside = (nx >= 0) & (nx < n) & (ny >= 0) & (ny < n)
-            target = np.where(inside, ny * n + nx, cells)
+        nxt = np.empty((self.cell_count, k), dtype=np.intp)
+        code = np.empty((self.cell_count, k), dtype=np.int8)
+        for a, move in enumerate(grid.moves):
+            dx, dy, dz = (*move, 0)[:3]
+            nx, ny, nz = self.x + dx, self.y + dy, self.z + dz
+            inside = (nx >= 0) & (nx < n) & (ny >= 0) & (ny < n) & (nz >= 0) & (nz < (h or 1))
+            target = np.where(inside, (nz * n + ny) * n + nx, cells)
             nxt[:, a] = target
             code[:, a] = np.where(
                 inside, np.where(self.obstacle[target], COLLISION, MOVE), OFF_GRID
@@ -110,11 +119,23 @@ class GridLookup:
         n1 = n - 1
         self.dist_lut = (np.arange(2 * n - 1) / (2 * n1)).astype(np.float32)
         self.rel_lut = (np.arange(-n1, n1 + 1) / n1).astype(np.float32)
-        if self.movers:
+        if h:
+            h1 = h - 1
+            self.dist_lut = (np.arange(2 * n1 + h1 + 1) / (2 * n1 + h1)).astype(np.float32)
+            self.rel_z_lut = (np.arange(-h1, h1 + 1) / h1).astype(np.float32)
+            table = mdp.observation_table(grid, grid.goal, mode, patch_size)
+            self.static_obs = table.reshape(self.cell_count, -1)
+            """Observation of every cell; the goal-dependent components are overwritten."""
+        elif self.movers:
             self._mover_tables(grid, patch_size)
         else:
             self.static_obs = self._static_obs(occ, mode, patch_size)
             """Observation of every cell with the goal-dependent components left at 0."""
+
+    def index(self, cell: Cell) -> int:
+        """The flat index of a cell."""
+        c = cell[1] * self.n + cell[0]
+        return c + cell[2] * self.n * self.n if self.height else c
 
     def _mover_tables(self, grid: GridMap, patch_size: int) -> None:
         """Per-phase outcome codes, hit movers and observations (from mdp's rules, cell by cell)."""
@@ -167,13 +188,18 @@ class GridLookup:
                     col += 1
         return table
 
-    def distance(self, cells: np.ndarray, gx: np.ndarray, gy: np.ndarray) -> np.ndarray:
-        """Manhattan distance (int64) from each cell to its goal (gx, gy)."""
+    def distance(
+        self, cells: np.ndarray, gx: np.ndarray, gy: np.ndarray, gz: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Manhattan distance (int64) from each cell to its goal (gx, gy), or (gx, gy, gz) in 3D."""
         dx = self.x.take(cells)
         dx -= gx
         dy = self.y.take(cells)
         dy -= gy
-        return np.abs(dx, out=dx) + np.abs(dy, out=dy)
+        d = np.abs(dx, out=dx) + np.abs(dy, out=dy)
+        if gz is not None:
+            d += np.abs(self.z.take(cells) - gz)
+        return d
 
     def observe(
         self,
@@ -182,10 +208,22 @@ class GridLookup:
         gy: np.ndarray,
         dist: np.ndarray | None = None,
         phase: np.ndarray | None = None,
+        gz: np.ndarray | None = None,
     ) -> np.ndarray:
         """Observations (float32, one row per cell) of cells with goals (gx, gy); dist if known."""
         rows = cells if phase is None else cells + phase * (self.n * self.n)
         obs = self.static_obs.take(rows, axis=0)
+        if self.height:
+            if self.mode == "paper":
+                if dist is None:
+                    dist = self.distance(cells, gx, gy, gz)
+                obs[:, 3] = self.dist_lut.take(dist)
+            else:
+                n1, h1 = self.n - 1, self.height - 1
+                obs[:, 3] = self.rel_lut.take(gx + n1 - self.x.take(cells))
+                obs[:, 4] = self.rel_lut.take(gy + n1 - self.y.take(cells))
+                obs[:, 5] = self.rel_z_lut.take(gz + h1 - self.z.take(cells))
+            return obs
         if self.mode == "paper":
             if dist is None:
                 dist = self.distance(cells, gx, gy)
@@ -198,12 +236,13 @@ class GridLookup:
 
     def goal_tables(self, goal: int) -> tuple[np.ndarray, np.ndarray]:
         """Observation of every (phase,) cell row and distance of every cell for one goal."""
-        cells = np.arange(self.n * self.n, dtype=np.intp)
+        cells = np.arange(self.cell_count, dtype=np.intp)
         gx = np.full(cells.shape, self.x[goal])
         gy = np.full(cells.shape, self.y[goal])
-        dist = self.distance(cells, gx, gy)
+        gz = np.full(cells.shape, self.z[goal]) if self.height else None
+        dist = self.distance(cells, gx, gy, gz)
         if not self.movers:
-            return self.observe(cells, gx, gy, dist), dist
+            return self.observe(cells, gx, gy, dist, gz=gz), dist
         obs = [
             self.observe(cells, gx, gy, dist, np.full_like(cells, p)) for p in range(self.period)
         ]
@@ -270,9 +309,8 @@ class GridNavVectorEnv(NavVectorEnv):
         cfg = self.task.reward
         self._reward_by_code = np.array([*(mdp.outcome_reward(cfg, o) for o in CODE_OUTCOMES), 0.0])
         self._shaping = cfg.distance_shaping
-        n = self.grid.size
-        self._fixed_start = self.grid.start[1] * n + self.grid.start[0]
-        self._fixed_goal = self.grid.goal[1] * n + self.grid.goal[0]
+        self._fixed_start = self._lk.index(self.grid.start)
+        self._fixed_goal = self._lk.index(self.grid.goal)
         self._fixed_obs, self._fixed_dist = self._lk.goal_tables(self._fixed_goal)
         self._fixed_code, self._fixed_after = self._lk.move_tables(
             self._fixed_goal, self._fixed_dist
@@ -285,6 +323,10 @@ class GridNavVectorEnv(NavVectorEnv):
         self._gpos = np.full(b, self._fixed_goal, dtype=np.intp)
         self._gx = self._lk.x[self._gpos]
         self._gy = self._lk.y[self._gpos]
+        self._gz = self._lk.z[self._gpos] if self.grid.height else None
+        """The goals' layers on a 3D map (None on a 2D map)."""
+        if self.grid.height:
+            self._STATE_ARRAYS = (*self._STATE_ARRAYS, "_gz")
         self._dist = self._fixed_dist[self._pos]
         self._steps = np.zeros(b, dtype=np.int64)
         self._obs_cell = self._pos.copy()
@@ -305,12 +347,12 @@ class GridNavVectorEnv(NavVectorEnv):
 
     @property
     def cells(self) -> np.ndarray:
-        """Current cell (x, y) of every copy, shape (B, 2)."""
+        """Current cell (x, y) of every copy, shape (B, 2) ((x, y, z), (B, 3) on a 3D map)."""
         return self._lk.xy[self._pos]
 
     @property
     def goals(self) -> np.ndarray:
-        """Current episode goal (x, y) of every copy, shape (B, 2)."""
+        """Current episode goal (x, y) of every copy, shape (B, 2) ((B, 3) on a 3D map)."""
         return self._lk.xy[self._gpos]
 
     # ------------------------------------------------------------ reset
@@ -345,10 +387,15 @@ class GridNavVectorEnv(NavVectorEnv):
         xy = value[idx].astype(np.int64)
         n = self.grid.size
         inside = np.all((xy >= 0) & (xy < n), axis=1)
+        if self.grid.height:
+            inside &= xy[:, 2] < self.grid.height
         if not inside.all():
             cell = tuple(int(v) for v in xy[np.argmin(inside)])
-            raise ValueError(f"{key} {cell} lies outside the {n}x{n} grid")
-        return (xy[:, 1] * n + xy[:, 0]).astype(np.intp)
+            raise ValueError(f"{key} {cell} lies outside the {self.grid.shape_text} grid")
+        flat = xy[:, 1] * n + xy[:, 0]
+        if self.grid.height:
+            flat += xy[:, 2] * n * n
+        return flat.astype(np.intp)
 
     def _reset_copies(
         self, idx: np.ndarray, start: np.ndarray | None = None, goal: np.ndarray | None = None
@@ -380,7 +427,11 @@ class GridNavVectorEnv(NavVectorEnv):
         gx, gy = self._lk.x[g], self._lk.y[g]
         self._gx[idx] = gx
         self._gy[idx] = gy
-        self._dist[idx] = self._lk.distance(s, gx, gy)
+        gz = None
+        if self._gz is not None:
+            gz = self._lk.z[g]
+            self._gz[idx] = gz
+        self._dist[idx] = self._lk.distance(s, gx, gy, gz)
         self._steps[idx] = 0
         if not fixed:
             self._all_fixed_goal = False
@@ -400,14 +451,14 @@ class GridNavVectorEnv(NavVectorEnv):
     def _component_labels(self) -> np.ndarray:
         """Connected-component label of every cell (-1 on obstacles), computed once."""
         if self._labels is None:
-            n = self.grid.size
-            labels = np.where(self._lk.obstacle, -1, -2)
+            lk = self._lk
+            labels = np.where(lk.obstacle, -1, -2)
             label = 0
             for c in np.flatnonzero(labels == -2):
                 if labels[c] != -2:
                     continue
-                comp = self.grid.reachable_from((int(c % n), int(c // n)))
-                labels[[y * n + x for x, y in comp]] = label
+                comp = self.grid.reachable_from(tuple(int(v) for v in lk.xy[c]))
+                labels[[lk.index(cell) for cell in comp]] = label
                 label += 1
             self._labels = labels
         return self._labels
@@ -416,19 +467,20 @@ class GridNavVectorEnv(NavVectorEnv):
 
     def _setup_sampling(self) -> None:
         """Component of the map's start and the excluded pairs, as index arrays."""
-        n = self.grid.size
+        lk = self._lk
         comp = np.array(
-            sorted(y * n + x for x, y in self.grid.reachable_from(self.grid.start)),
+            sorted(lk.index(c) for c in self.grid.reachable_from(self.grid.start)),
             dtype=np.intp,
         )
         self._comp = comp
         k = comp.size
-        where = np.full(n * n, -1, dtype=np.int64)
+        where = np.full(lk.cell_count, -1, dtype=np.int64)
         where[comp] = np.arange(k)
         codes = []
+        dims = self.grid.dims
         for s, g in self.task.exclude_pairs:
-            if self.grid.in_bounds(s) and self.grid.in_bounds(g):
-                i, j = where[s[1] * n + s[0]], where[g[1] * n + g[0]]
+            if len(s) == len(g) == dims and self.grid.in_bounds(s) and self.grid.in_bounds(g):
+                i, j = where[lk.index(s)], where[lk.index(g)]
                 if i >= 0 and j >= 0 and i != j:
                     codes.append(i * k + j)
         excluded = np.unique(np.array(codes, dtype=np.int64))
@@ -508,7 +560,7 @@ class GridNavVectorEnv(NavVectorEnv):
             code[(nxt == self._gpos) & (code != COLLISION)] = GOAL
             if reset_idx.size:
                 code[reset_idx] = RESET
-            d_next = lk.distance(nxt, self._gx, self._gy)
+            d_next = lk.distance(nxt, self._gx, self._gy, self._gz)
             d_after = np.where(KEEPS_DISTANCE.take(code), d_before, d_next)
         base = self._reward_by_code.take(code)
         if self._shaping:
@@ -556,7 +608,7 @@ class GridNavVectorEnv(NavVectorEnv):
         info["cell"], info["_cell"] = lk.xy.take(nxt, axis=0), everyone
         info["distance"], info["_distance"] = d_after.copy(), everyone.copy()
         if reset_idx.size:
-            goal = np.zeros((self.num_envs, 2), dtype=np.int64)
+            goal = np.zeros((self.num_envs, self.grid.dims), dtype=np.int64)
             goal[reset_idx] = lk.xy.take(self._gpos.take(reset_idx), axis=0)
             info["goal"], info["_goal"] = goal, reset_now.copy()
         self._needs_reset = terminated | truncated
@@ -569,7 +621,7 @@ class GridNavVectorEnv(NavVectorEnv):
         if self._all_fixed_goal:
             rows = cells if phase is None else cells + phase * (lk.n * lk.n)
             return self._fixed_obs.take(rows, axis=0)
-        return lk.observe(cells, self._gx, self._gy, dist, phase)
+        return lk.observe(cells, self._gx, self._gy, dist, phase, self._gz)
 
     def _slipped(self, a: np.ndarray, resetting: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The executed actions (mdp.slip_action, one uniform draw per copy) and who slipped."""
@@ -586,7 +638,7 @@ class GridNavVectorEnv(NavVectorEnv):
         for i in np.flatnonzero(collided):
             cell = nxt[i]
             if self._lk.obstacle[cell]:
-                names[i] = pillar_name(tuple(int(v) for v in self._lk.xy[cell]))
+                names[i] = obstacle_name(self.grid, tuple(int(v) for v in self._lk.xy[cell]))
             else:
                 names[i] = mover_name(int(self._lk.phase_hit[at[i]]))
         return names
@@ -621,7 +673,7 @@ class GridNavVectorEnv(NavVectorEnv):
         everyone = np.ones(self.num_envs, dtype=bool)
         info["cell"], info["_cell"] = lk.xy.take(self._obs_cell, axis=0), everyone
         info["distance"], info["_distance"] = self._dist.copy(), everyone.copy()
-        goal = np.zeros((self.num_envs, 2), dtype=np.int64)
+        goal = np.zeros((self.num_envs, self.grid.dims), dtype=np.int64)
         goal[idx] = lk.xy.take(self._gpos.take(idx), axis=0)
         info["goal"], info["_goal"] = goal, done.copy()
         return info
@@ -632,14 +684,15 @@ class GridNavVectorEnv(NavVectorEnv):
         if self._all_fixed_goal:
             return self._fixed_obs.take(s, axis=0)
         phase = np.zeros_like(s) if self._movers else None
-        return self._lk.observe(s, self._gx[idx], self._gy[idx], self._dist[idx], phase)
+        gz = None if self._gz is None else self._gz[idx]
+        return self._lk.observe(s, self._gx[idx], self._gy[idx], self._dist[idx], phase, gz)
 
     def _add_reset_info(self, info: dict[str, Any], mask: np.ndarray, idx: np.ndarray) -> None:
         """Reset keys (cell = start, goal, distance) for copies `idx`, merged into `info`."""
-        b = self.num_envs
-        cell = np.zeros((b, 2), dtype=np.int64)
+        b, dims = self.num_envs, self.grid.dims
+        cell = np.zeros((b, dims), dtype=np.int64)
         distance = np.zeros(b, dtype=np.int64)
-        goal = np.zeros((b, 2), dtype=np.int64)
+        goal = np.zeros((b, dims), dtype=np.int64)
         cell[idx] = self._lk.xy[self._pos[idx]]
         distance[idx] = self._dist[idx]
         goal[idx] = self._lk.xy[self._gpos[idx]]
