@@ -36,7 +36,7 @@ class MultiSection:
     """Seeds (scenario `random:SEED`, agents and env seeded alike) per map, K and algorithm."""
     algos: tuple[str, ...] = tuple(ALGOS)
     """Algorithms (keys of ALGOS)."""
-    episodes: dict[str, int] = field(default_factory=lambda: {"shared-dqn": 150, "iql": 600})
+    episodes: dict[str, int] = field(default_factory=lambda: {"shared-dqn": 200, "iql": 600})
     """Training episodes per algorithm."""
     copies: int = 4
     """Env copies of the training vector env."""
@@ -44,8 +44,12 @@ class MultiSection:
     """Observation of every drone."""
     max_episode_steps: int = 50
     """Time limit of training and evaluation episodes."""
-    agent: dict[str, dict[str, str]] = field(default_factory=lambda: {"shared-dqn": {}})
-    """Config overrides per algorithm (`--set` values)."""
+    agent: dict[str, dict[str, str]] = field(
+        default_factory=lambda: {"shared-dqn": {"train_freq": "4"}}
+    )
+    """Config overrides per algorithm (`--set` values): the shared DQN learns every 4th drone
+    step (SB3's default), as its K·copies transitions a step would otherwise cost K·copies
+    gradient steps."""
 
     def __post_init__(self) -> None:
         unknown = [a for a in self.algos if a not in ALGOS]
