@@ -425,6 +425,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("algos", help="list the algorithms (built-in and plugins) and their settings")
 
+    from dronenav_mj.cli_multi import add_multi_parser
+
+    add_multi_parser(sub, _positive_int, _seed, _size)
+
     p = sub.add_parser("maps", help="list or show maps")
     msub = p.add_subparsers(dest="maps_command", required=True)
     msub.add_parser("list", help="list the built-in maps")
@@ -468,6 +472,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             "sweep": cmd_sweep,
             "maps": cmd_maps,
             "algos": cmd_algos,
+            "multi": cmd_multi,
         }[args.command]
         return handler(args)
     except (UserError, ValueError, FileNotFoundError, IsADirectoryError, PermissionError) as exc:
@@ -760,6 +765,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
     for path in written:
         print(path)
     return 0
+
+
+def cmd_multi(args: argparse.Namespace) -> int:
+    """`multi train|eval|video`: several drones on one map (cli_multi)."""
+    from dronenav_mj.cli_multi import cmd_multi as run
+
+    return run(args)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:

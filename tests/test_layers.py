@@ -36,7 +36,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("dronenav_mj.evaluate", "dronenav_mj.multi_rollout"),
     ("dronenav_mj.video", "dronenav_mj.plots", "dronenav_mj.multi_video", "dronenav_mj.watch"),
     ("dronenav_mj.experiments",),
-    ("dronenav_mj.cli", "dronenav_mj.__main__"),
+    ("dronenav_mj.cli", "dronenav_mj.cli_multi", "dronenav_mj.__main__"),
 )
 """From the ground up; a name stands for the module or the package and everything under it.
 
