@@ -93,3 +93,19 @@ def test_gym_make_quad_on_a_3d_file(tmp_path):
     env = gym.make("DroneNav/Quad-v0", map=str(path))
     assert env.action_space == gym.spaces.Discrete(6)
     check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("start_goal", ["fixed", "random"])
+def test_vector_copies_replay_single_envs_exactly_on_a_3d_map(start_goal):
+    from test_physics_vector import replay
+
+    from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
+
+    kw = {"obs_mode": "relative", "start_goal": start_goal}
+    vec = QuadNavVectorEnv(3, GRID, worlds_per_model=2, **kw)
+    assert vec.single_action_space == gym.spaces.Discrete(6)
+    singles = [QuadNavEnv(GRID, **kw) for _ in range(3)]
+    actions = np.random.default_rng(1).integers(0, 6, size=(14, 3))
+    outcomes = replay(vec, singles, actions, seed=2)
+    assert {mdp.MOVE, mdp.OFF_GRID, mdp.COLLISION} <= set(outcomes)
+    assert vec.cells.shape == (3, 3)

@@ -70,7 +70,7 @@ from dronenav_mj.sim.batch_scene import MAX_WORLDS, BatchScene, build_batch_scen
 from dronenav_mj.sim.batch_slots import SimClock, SlotPool
 from dronenav_mj.sim.control import ControlGains
 from dronenav_mj.sim.rules import DISTURBANCES, PhysicsParams
-from dronenav_mj.sim.scene import cell_centre
+from dronenav_mj.sim.scene import cell_centre, flight_altitude, voxel_boxes
 
 DEFAULT_WORLDS_PER_MODEL = 8
 """mj_step's cost per drone grows with the worlds in a model (site transmissions are O(nu·nv)),
@@ -200,12 +200,18 @@ class QuadNavVectorEnv(NavVectorEnv):
         )
         self._hover_qpos = single.hover_qpos.copy()
         park = self._hover_qpos.copy()
-        park[:3] = (*cell_centre(self.grid.start, self.cell_size), self.altitude)
+        park[:3] = (
+            *cell_centre(self.grid.start, self.cell_size),
+            flight_altitude(self.grid.start, cfg),
+        )
         self._pool = SlotPool(self.scene, self._models, park, self.substeps, self.threads)
-        pillars = rules.Pillars(
+        self._layers = single.layers
+        pillars: rules.Pillars | rules.Boxes = rules.Pillars(
             {c: cell_centre(c, self.cell_size) for c in single.pillar_cells.values()},
             cfg.pillar_radius,  # type: ignore[arg-type]
         )
+        if self._layers is not None:
+            pillars = rules.Boxes(voxel_boxes(self.grid, cfg))
         self._flight = BatchFlight(
             self._pool,
             self.controller,
@@ -277,12 +283,12 @@ class QuadNavVectorEnv(NavVectorEnv):
     @property
     def cells(self) -> np.ndarray:
         """Current cell (x, y) of every copy, shape (B, 2)."""
-        return np.array(self._cells, dtype=np.int64).reshape(self.num_envs, 2)
+        return np.array(self._cells, dtype=np.int64).reshape(self.num_envs, self.grid.dims)
 
     @property
     def goals(self) -> np.ndarray:
         """Current episode goal (x, y) of every copy, shape (B, 2)."""
-        return np.array(self._goals, dtype=np.int64).reshape(self.num_envs, 2)
+        return np.array(self._goals, dtype=np.int64).reshape(self.num_envs, self.grid.dims)
 
     @property
     def positions(self) -> np.ndarray:
@@ -346,7 +352,10 @@ class QuadNavVectorEnv(NavVectorEnv):
                 self._gust[i] = draws.gust_xy
             # hover at the cell centre, everything else zero
             q = self._hover_qpos.copy()
-            q[:3] = (*cell_centre(cell, self.cell_size), self.altitude)
+            q[:3] = (
+                *cell_centre(cell, self.cell_size),
+                flight_altitude(cell, self.scene.single.config),
+            )
             self._qpos[i] = q
             self._qvel[i] = 0.0
             self._warm[i] = 0.0
@@ -424,7 +433,10 @@ class QuadNavVectorEnv(NavVectorEnv):
             slips.append(slipped)
             cell, hold[j] = rules.flight_target(before, act, self.grid)
             targets.append(cell)
-            target[j] = (*cell_centre(cell, self.cell_size), self.altitude)
+            target[j] = (
+                *cell_centre(cell, self.cell_size),
+                flight_altitude(cell, self.scene.single.config),
+            )
             befores.append(before)
         states = CopyStates(*(getattr(self, "_" + name) for name in CopyStates._fields))
         flights = self._flight.fly(states, fly, target, hold, befores, self._rngs, self._fresh)  # type: ignore[arg-type]
@@ -443,6 +455,8 @@ class QuadNavVectorEnv(NavVectorEnv):
                 self._mover_geoms,
                 self.cell_size,
                 self.grid.size,
+                self._layers,
+                single.block_cells,
             )
             r, term, step_info = mdp.step_reward_and_info(
                 cfg, outcome, before, after, goal, slips[j]
@@ -471,13 +485,19 @@ class QuadNavVectorEnv(NavVectorEnv):
     def _observe(self, i: int, cell: Cell, measured: Any) -> np.ndarray:
         """Copy i's observation of a cell, position terms from the measured position if given."""
         step = int(self._steps[i])
-        return rules.observe(self.task, cell, self._goals[i], step, measured, self.cell_size)
+        return rules.observe(
+            self.task, cell, self._goals[i], step, measured, self.cell_size, self._layers
+        )
+
+    def _altitude_of(self, cell: Cell) -> float:
+        """The altitude (m) a cell is flown at (its layer's on a 3D map)."""
+        return flight_altitude(cell, self.scene.single.config)
 
     def _empty_every(self) -> dict[str, np.ndarray]:
-        """Zeroed cell (B, 2), distance and sim_time arrays."""
+        """Zeroed cell (B, 2) ((B, 3) on a 3D map), distance and sim_time arrays."""
         b = self.num_envs
         return {
-            "cell": np.zeros((b, 2), dtype=np.int64),
+            "cell": np.zeros((b, self.grid.dims), dtype=np.int64),
             "distance": np.zeros(b, dtype=np.int64),
             "sim_time": np.zeros(b),
         }
@@ -491,7 +511,7 @@ class QuadNavVectorEnv(NavVectorEnv):
 
     def _goal_info(self, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Goals (B, 2) of the copies in `mask` (zero elsewhere) and the mask."""
-        goal = np.zeros((self.num_envs, 2), dtype=np.int64)
+        goal = np.zeros((self.num_envs, self.grid.dims), dtype=np.int64)
         for i in np.flatnonzero(mask).tolist():
             goal[i] = self._goals[i]
         return goal, mask.copy()

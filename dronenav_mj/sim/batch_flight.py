@@ -37,7 +37,7 @@ from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.batch_slots import SlotPool, bad_rows
 from dronenav_mj.sim.estimate import filter_gain
 from dronenav_mj.sim.movers import MOVER_TIME, min_ticks, mover_xy, smoothstep
-from dronenav_mj.sim.rules import Flight, PhysicsParams, Pillars
+from dronenav_mj.sim.rules import Boxes, Flight, PhysicsParams, Pillars
 
 
 class CopyStates(NamedTuple):
@@ -72,7 +72,7 @@ class BatchFlight:
         control_dt: float,
         max_ticks: int,
         rotor_radius: float,
-        pillars: Pillars,
+        pillars: Pillars | Boxes,
     ) -> None:
         self.pool, self.controller, self.params = pool, controller, params
         self.pillars = pillars
@@ -126,7 +126,7 @@ class BatchFlight:
             work["last_v"] = np.zeros((n0, 3))
         if p.gust:
             work["gusts"] = np.array([d[1] for d in draws]).reshape(n0, t_max, 2)
-        work["xy"] = np.zeros((n0, t_max + 1, 2))  # path of each slot's drone, for min_clearance
+        work["path"] = np.zeros((n0, t_max + 1, 3))  # each slot's drone's path, for min_clearance
         if self.grid.movers:  # each copy's movers go from their step-t to their step-t+1 cells
             steps = states.steps[copies].tolist()
             work["mover_from"] = np.array([self.mover_xy(t) for t in steps])
@@ -138,7 +138,7 @@ class BatchFlight:
             "other": np.full(n0, -1, dtype=np.intp),
             "pos": np.zeros((n0, 3)),
             "measured": np.zeros((n0, 3)),
-            "xy": np.zeros((n0, t_max + 1, 2)),
+            "path": np.zeros((n0, t_max + 1, 3)),
         }
         fresh = {j: fresh_contacts[i] for j, i in enumerate(copies.tolist()) if fresh_contacts[i]}
         for i in copies.tolist():
@@ -167,7 +167,7 @@ class BatchFlight:
             while True:
                 q, v = pool.gather(n)
                 m = self._measure(q, v, work, tick)
-                work["xy"][:n, tick] = q[:, :2]
+                work["path"][:n, tick] = q[:, :3]
                 hits = fresh if tick == 0 else pool.contacts_of(n)
                 # squared norms summed left to right, as QuadNavEnv's `ex * ex + ey * ey + ...`
                 qx, qy = q[:, 4], q[:, 5]
@@ -218,7 +218,7 @@ class BatchFlight:
     def _flight(self, out: dict, j: int, target: np.ndarray, start: Cell) -> Flight:
         """Flight j of the results `out`, from cell `start` to world point `target`."""
         ticks, other = int(out["ticks"][j]), int(out["other"][j])
-        xy = out["xy"][j, : ticks + 1]
+        path = out["path"][j, : ticks + 1]
         pos = tuple(out["pos"][j].tolist())
         return Flight(
             ticks=ticks,
@@ -228,7 +228,7 @@ class BatchFlight:
             position=pos,  # type: ignore[arg-type]
             measured=tuple(out["measured"][j].tolist()),  # type: ignore[arg-type]
             tracking_error=rules.tracking_error(target.tolist(), pos),
-            min_clearance=self.pillars.clearance(start, xy[:, 0], xy[:, 1]),
+            min_clearance=self.pillars.clearance(start, path[:, 0], path[:, 1], path[:, 2]),
         )
 
     def _external_force(
@@ -308,7 +308,7 @@ class BatchFlight:
         out["settled"][rows] = settled[idx] & ~unstable
         out["pos"][rows] = q[idx, :3]
         out["measured"][rows] = m[idx]
-        out["xy"][rows] = work["xy"][idx]
+        out["path"][rows] = work["path"][idx]
         for p, r in zip(idx.tolist(), rows.tolist(), strict=True):
             hit = hits.get(p)
             if hit is not None:
