@@ -86,6 +86,9 @@ UNREACHABLE = "..#G\n...#\n....\nS...\n"
 NON_UTF8 = b"...G\n.#..\n..\xff.\nS...\n"
 BIG = "G" + "." * 599 + "\n" + ("." * 600 + "\n") * 598 + "S" + "." * 599 + "\n"
 MOVINGAI = "type octile\nheight 4\nwidth 4\nmap\n....\n.@..\n....\n....\n"
+STACK_TWO_S = "S.\n..\n---\n.S\n.G\n"
+STACK_UNEQUAL = "S.\n..\n---\n...\n..G\n...\n"
+STACK_UNREACHABLE = "S.\n##\n---\n##\n##\n---\n.G\n..\n"
 GOOD_SWEEP = 'algos = ["qlearning"]\nmaps = ["tiny.txt"]\nepisodes = 1\nheldout = 0\n'
 
 TINY_FILES: dict[str, str | bytes] = {"tiny.txt": TINY}
@@ -98,6 +101,26 @@ CLI_CASES = [
     Cli("map-bad-char", "maps show m.txt", ("m.txt:2:3", "'x'"), {"m.txt": BAD_CHAR}),
     Cli("map-unreachable", "maps show m.txt", ("m.txt", "not reachable"), {"m.txt": UNREACHABLE}),
     Cli("map-non-utf8", "maps show m.txt", ("m.txt:3", "UTF-8"), {"m.txt": NON_UTF8}),
+    Cli(
+        "map-3d-two-s",
+        "maps show m.txt",
+        ("m.txt:4:2", "layer 1", "second 'S'"),
+        {"m.txt": STACK_TWO_S},
+    ),
+    Cli(
+        "map-3d-unequal",
+        "maps show m.txt",
+        ("m.txt:4", "layer 1 has 3 rows"),
+        {"m.txt": STACK_UNEQUAL},
+    ),
+    Cli(
+        "map-3d-unreachable",
+        "maps show m.txt",
+        ("m.txt:7:2", "layer 2", "not reachable"),
+        {"m.txt": STACK_UNREACHABLE},
+    ),
+    Cli("map-3d-spec", "maps show random3d:6:2:0.2", ("random3d:N:H:DENSITY:SEED",)),
+    Cli("map-3d-hover", f"{TRAIN} --map random3d:5:3:0.2:0 --set allow_wait=true", ("allow_wait",)),
     Cli("map-binary", "maps show m.txt", ("m.txt", "binary"), {"m.txt": b"S\x00G\n"}),
     Cli("map-empty", "maps show m.txt", ("m.txt", "empty"), {"m.txt": "\n\n"}),
     Cli("map-n-below-2", "maps show random:1:0.1:0", ("random:1:0.1:0", "size")),

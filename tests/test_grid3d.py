@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -122,3 +124,21 @@ def test_the_vector_env_replays_grid_nav_env_on_a_3d_map(mode, start_goal):
             if inf["collision"]:
                 assert info["collision_with"][i] == inf["collision_with"]
     assert {mdp.MOVE, mdp.COLLISION, mdp.OFF_GRID} <= outcomes
+
+
+def test_train_eval_in_physics_video_and_plot_take_a_3d_map(tmp_path, capsys):
+    from dronenav_mj.cli import main
+
+    path = tmp_path / "over.txt"
+    path.write_text(OVER)
+    run = tmp_path / "run"
+    train = ["train", "--algo", "qlearning", "--map", str(path), "--episodes", "400"]
+    assert main([*train, "--seed", "0", "--out", str(run), "--no-progress"]) == 0
+    assert main(["eval", str(run), "--world", "physics", "--episodes", "1"]) == 0
+    report = json.loads((run / "eval.json").read_text())
+    assert report["success_rate"] == 1.0 and report["path_ratio"] == 1.0
+    gif = tmp_path / "grid.gif"
+    assert main(["video", str(run), "--out", str(gif), "--size", "160x120"]) == 0
+    assert gif.stat().st_size > 0
+    assert main(["plot", str(run), "--out", str(tmp_path / "figs")]) == 0
+    assert (tmp_path / "figs" / "physics_flight.png").is_file()
