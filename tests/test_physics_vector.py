@@ -188,6 +188,18 @@ def test_goal_autoreset_and_copies_spread_over_several_models() -> None:
     assert mdp.GOAL in outcomes
 
 
+@pytest.mark.parametrize("threads", [1, 3])
+def test_any_number_of_lanes_replays_single_envs_exactly(threads: int) -> None:
+    # five copies in three 2-world models: one lane holds them all, or three lanes share them
+    vec = QuadNavVectorEnv(5, "physics5", worlds_per_model=2, threads=threads, start_goal="random")
+    assert len(vec._flight.lanes) == threads and len(vec._models) == 3
+    assert sum(vec._flight.shares(5)) == 5 and max(vec._flight.shares(5)) <= 2 * (4 - threads)
+    singles = [QuadNavEnv("physics5", start_goal="random") for _ in range(5)]
+    actions = np.random.default_rng(7).integers(0, 4, size=(10, 5))
+    replay(vec, singles, actions, seed=21)
+    vec.close()
+
+
 def test_same_step_autoreset_random_pairs_and_relative_obs() -> None:
     kw = {"obs_mode": "relative", "start_goal": "random"}
     vec = QuadNavVectorEnv(3, "random:6:0.25:1", autoreset_mode=AutoresetMode.SAME_STEP, **kw)

@@ -11,8 +11,9 @@ in the last bits (about 1e-15, from the contact solver), and no output of that s
 
 **Stepping and failure** are `sim.batch_flight`'s: a vector step gives every copy its grid
 action at once and flies them together, one array pass of the controller per tick for all flying
-copies and one `mj_step` per batch model that holds one (`sim.batch_slots`, split over `threads`
-threads); it returns when every copy's action has ended. Between steps a copy's state lives in
+copies and one `mj_step` per batch model that holds one (`sim.batch_slots`), the copies split
+over `threads` lanes of their own models and thread (`sim.batch_flight.Lanes`); it returns when
+every copy's action has ended. Between steps a copy's state lives in
 arrays of this env and is loaded into a slot for each flight, so nothing a neighbour does
 reaches it; `collision_with` is the single env's geom name.
 
@@ -65,7 +66,7 @@ from dronenav_mj.maps import Cell, GridMap, mover_name
 from dronenav_mj.sim import rules
 from dronenav_mj.sim.airframe import get_airframe
 from dronenav_mj.sim.batch_control import BatchQuadController
-from dronenav_mj.sim.batch_flight import BatchFlight, CopyStates
+from dronenav_mj.sim.batch_flight import BatchFlight, CopyStates, Lanes
 from dronenav_mj.sim.batch_scene import MAX_WORLDS, BatchScene, build_batch_scene
 from dronenav_mj.sim.batch_slots import SimClock, SlotPool
 from dronenav_mj.sim.control import ControlGains
@@ -204,7 +205,13 @@ class QuadNavVectorEnv(NavVectorEnv):
             *cell_centre(self.grid.start, self.cell_size),
             flight_altitude(self.grid.start, cfg),
         )
-        self._pool = SlotPool(self.scene, self._models, park, self.substeps, self.threads)
+        # one lane (a pool of models flown by one thread) per thread, the models dealt evenly
+        cuts = [round(i * n_models / self.threads) for i in range(self.threads + 1)]
+        self._pools = [
+            SlotPool(self.scene, self._models[lo:hi], park, self.substeps)
+            for lo, hi in zip(cuts[:-1], cuts[1:])
+        ]
+        self._pool = self._pools[0]
         self._layers = single.layers
         pillars: rules.Pillars | rules.Boxes = rules.Pillars(
             {c: cell_centre(c, self.cell_size) for c in single.pillar_cells.values()},
@@ -212,17 +219,21 @@ class QuadNavVectorEnv(NavVectorEnv):
         )
         if self._layers is not None:
             pillars = rules.Boxes(voxel_boxes(self.grid, cfg))
-        self._flight = BatchFlight(
-            self._pool,
-            self.controller,
-            p,
-            self.grid,
-            self.cell_size,
-            self.control_dt,
-            self.max_ticks,
-            frame.rotor_radius,
-            pillars,
-        )
+        flights = [
+            BatchFlight(
+                pool,
+                self.controller,
+                p,
+                self.grid,
+                self.cell_size,
+                self.control_dt,
+                self.max_ticks,
+                frame.rotor_radius,
+                pillars,
+            )
+            for pool in self._pools
+        ]
+        self._flight = Lanes(flights)
         self._mass0, self._inertia0 = self._pool.mass0, self._pool.inertia0
         self._sim_time = SimClock(float(model.opt.timestep))
 
@@ -303,7 +314,7 @@ class QuadNavVectorEnv(NavVectorEnv):
     @property
     def batch_models(self) -> list[tuple[mujoco.MjModel, mujoco.MjData]]:
         """The batch models and their data, `worlds_per_model` drones each (for benchmarks)."""
-        return [(slots.model, slots.data) for slots in self._pool.slots]
+        return [(slots.model, slots.data) for pool in self._pools for slots in pool.slots]
 
     # ------------------------------------------------------------ reset
 
@@ -548,7 +559,7 @@ class QuadNavVectorEnv(NavVectorEnv):
 
     def close_extras(self, **kwargs: Any) -> None:
         """Stop the stepping threads."""
-        self._pool.close()
+        self._flight.close()
 
     def _repr_extra(self) -> str:
         return f", models={len(self._models)}x{self.worlds_per_model} worlds"

@@ -4,8 +4,11 @@ QuadNavVectorEnv's physics. Each copy flies exactly as QuadNavEnv's loop flies i
 same controller law, estimate, forces and checks in the same order, the rules of `sim.rules`),
 under the vectorized controller of `sim.batch_control`, which is the scalar law bit for bit.
 Every tick is one array pass of the controller for all flying drones, then one
-`mj_step(..., nstep=substeps)` per batch model that holds one (`sim.batch_slots`; there are at
-least as many models as threads, so B = 8 on 2 cores is 2 models of 4 worlds). A copy's action
+`mj_step(..., nstep=substeps)` per batch model that holds one (`sim.batch_slots`). `Lanes` splits
+the copies over several BatchFlights, one thread each, with batch models of their own (B = 8 on
+2 cores is 2 lanes of one 4-world model): a lane flies its copies' whole actions without waiting
+for the others, so one lane's Python runs while another's `mj_step` runs (MuJoCo releases the
+GIL), and the threads meet once a vector step, not once a tick. A copy's action
 ends, exactly as in QuadNavEnv, when it has settled, touched something, tilted past 80° or
 reached `max_action_time`; from then on it must not fly, so its state (qpos, qvel, warm start,
 controller integrals, estimate, gust) is saved and it leaves the stepped slots: the copies still
@@ -27,6 +30,7 @@ the end of the action, so after such a failure only `physics_steps`, `action_tim
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
 import numpy as np
@@ -332,3 +336,67 @@ class BatchFlight:
         broken[dst] = broken[src]
         broken[n_new:n] = False
         self.pool.compact(done)
+
+
+class Lanes:
+    """BatchFlights over disjoint pools, each flying its share of the copies on a thread of its own.
+
+    A copy's flight does not depend on the slot it flies in, so the split changes no result.
+    """
+
+    def __init__(self, lanes: list[BatchFlight]) -> None:
+        self.lanes = lanes
+        self._executor = ThreadPoolExecutor(len(lanes) - 1) if len(lanes) > 1 else None
+
+    def mover_xy(self, t: int) -> np.ndarray:
+        """World (x, y) of every mover at step t, shape (movers, 2)."""
+        return self.lanes[0].mover_xy(t)
+
+    def shares(self, n: int) -> list[int]:
+        """How many of n copies each lane flies: as even as the lanes' slots allow."""
+        out, left = [], n
+        for i, lane in enumerate(self.lanes):
+            share = min(lane.pool.capacity, -(-left // (len(self.lanes) - i)))
+            out.append(share)
+            left -= share
+        if left:
+            raise ValueError(f"{n} copies do not fit the lanes' {n - left} slots")
+        return out
+
+    def fly(
+        self,
+        states: CopyStates,
+        copies: np.ndarray,
+        target: np.ndarray,
+        hold: np.ndarray,
+        starts: list[Cell],
+        rngs: list[np.random.Generator],
+        fresh_contacts: list[tuple[int, int] | None],
+    ) -> list[Flight]:
+        """BatchFlight.fly of `copies`, split over the lanes; their flights in order."""
+        cuts = np.cumsum([0, *self.shares(copies.size)]).tolist()
+        jobs = [
+            (lane, slice(lo, hi))
+            for lane, lo, hi in zip(self.lanes, cuts[:-1], cuts[1:], strict=True)
+            if hi > lo
+        ]
+
+        def run(lane: BatchFlight, part: slice) -> list[Flight]:
+            return lane.fly(
+                states, copies[part], target[part], hold[part], starts[part], rngs, fresh_contacts
+            )
+
+        if self._executor is None or len(jobs) == 1:
+            return [f for lane, part in jobs for f in run(lane, part)]
+        futures = [self._executor.submit(run, lane, part) for lane, part in jobs[1:]]
+        try:
+            flights = run(*jobs[0])
+        finally:
+            rest = [future.result() for future in futures]  # all lanes end before an error leaves
+        return flights + [f for part in rest for f in part]
+
+    def close(self) -> None:
+        """Stop the lanes' threads."""
+        if self._executor is not None:
+            self._executor.shutdown()
+            self._executor = None

@@ -3,13 +3,11 @@
 A slot is one world of a batch model (`sim.batch_scene`); all worlds are identical, so a slot is
 only a place to simulate. The copies still flying occupy slots 0..n-1 across the models (k
 worlds each); every other slot hovers, unmoving, at a parking pose and is never read. A model
-with no flying copy is not stepped; the stepped ones are split over `threads` threads (MuJoCo
-releases the GIL while it steps).
+with no flying copy is not stepped. A pool is stepped by one thread; `sim.batch_flight.Lanes`
+flies several pools on threads of their own.
 """
 
 from __future__ import annotations
-
-from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import numpy as np
@@ -64,12 +62,6 @@ class Slots:
         self.warned = self.warnings.tobytes()
 
 
-def _step_all(slots: list[Slots], substeps: int) -> None:
-    """mj_step each model's data `substeps` times (releases the GIL while MuJoCo runs)."""
-    for s in slots:
-        mujoco.mj_step(s.model, s.data, substeps)
-
-
 class SlotPool:
     """Every slot of the batch models, and the moves of drone states into, within and out of them."""
 
@@ -79,7 +71,6 @@ class SlotPool:
         models: list[mujoco.MjModel],
         park_qpos: np.ndarray,
         substeps: int,
-        threads: int,
     ) -> None:
         single = scene.single
         self.scene = scene
@@ -87,9 +78,8 @@ class SlotPool:
         self.slots = [Slots(m, k, scene.movers) for m in models]
         self.park_qpos = park_qpos
         self.substeps = substeps
-        self.threads = threads
-        self._executor = ThreadPoolExecutor(threads - 1) if threads > 1 else None
-        """Worker threads stepping models beside the main thread (mj_step releases the GIL)."""
+        self.capacity = k * len(models)
+        """Slots in all: the most copies this pool can fly at once."""
         self.hover_ctrl = single.hover_ctrl.copy()
         self.mass0 = float(single.model.body_mass[single.drone_body])
         self.inertia0 = single.model.body_inertia[single.drone_body].copy()
@@ -186,7 +176,8 @@ class SlotPool:
                 slots.mocap[: hi - lo, :, :2] = movers[lo:hi]  # type: ignore[index]
             if force is not None:
                 slots.xfrc[: hi - lo, : force.shape[1]] = force[lo:hi]
-        self._step_models(-(-n // k))
+        for slots in self.slots[: -(-n // k)]:  # mj_step releases the GIL while MuJoCo runs
+            mujoco.mj_step(slots.model, slots.data, self.substeps)
         for c, lo in enumerate(range(0, n, k)):
             slots, hi = self.slots[c], min(n, lo + k)
             warnings = slots.warnings.tobytes()
@@ -194,21 +185,6 @@ class SlotPool:
                 slots.warned = warnings
                 bad = bad_rows(slots.qpos[: hi - lo], slots.qvel[: hi - lo])
                 broken[lo:hi] |= bad if bad.any() else True
-
-    def _step_models(self, used: int) -> None:
-        """One controller tick of physics on models 0..used-1, split over the threads."""
-        slots, substeps = self.slots[:used], self.substeps
-        share = -(-used // self.threads)
-        if self._executor is None or used <= share:
-            _step_all(slots, substeps)
-            return
-        futures = [
-            self._executor.submit(_step_all, slots[lo : lo + share], substeps)
-            for lo in range(share, used, share)
-        ]
-        _step_all(slots[:share], substeps)
-        for future in futures:
-            future.result()
 
     def contacts_of(self, n: int) -> dict[int, tuple[int, int]]:
         """{slot: (drone geom, other geom)} of flying slots 0..n-1 from their models' last step."""
@@ -262,9 +238,3 @@ class SlotPool:
             if prev is None or (prev[1] not in pillars and pair[1] in pillars):
                 found[w] = pair
         return found
-
-    def close(self) -> None:
-        """Stop the stepping threads."""
-        if self._executor is not None:
-            self._executor.shutdown()
-            self._executor = None
