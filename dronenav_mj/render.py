@@ -9,7 +9,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -28,6 +28,8 @@ TRAIL_RGBA = np.array([1.0, 0.85, 0.2, 1.0], dtype=np.float32)
 TRAIL_WIDTH = 3.0
 """Width in pixels of the flown trail drawn into MuJoCo frames."""
 BACKGROUND_RGB = (40, 42, 48)
+MAX_GEOMS = 10000
+"""Geoms a frame's scene holds (mujoco.Renderer's default), the trail's included."""
 
 GL_PACKAGES = "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"
 
@@ -255,9 +257,12 @@ def draw_overlay(
 
 
 class MujocoFrames:
-    """Offscreen RGB frames of a MuJoCo model through `mujoco.Renderer`, shadows/reflections off.
+    """Offscreen RGB frames of a MuJoCo model, shadows/reflections off (mujoco.Renderer's way).
 
     Shadows and reflections are set per frame (they halve the frame rate on Mesa's llvmpipe).
+    A frame is made in two halves: `fill` takes the picture of the current `data` into a scene
+    (no GL), `draw` renders a filled scene with the GL context, on the thread that made this
+    object; `render` does both, and `FrameStream` runs `draw` on a thread of its own.
     """
 
     def __init__(
@@ -291,12 +296,21 @@ class MujocoFrames:
         vis.offwidth, vis.offheight = self.width, self.height
         if samples is not None:
             quality.offsamples = int(samples)
+        self._gl: Any = None
+        self._context: Any = None
         try:
-            self._renderer = mujoco.Renderer(model, self.height, self.width)
+            self._gl = mujoco.GLContext(self.width, self.height)
+            self._gl.make_current()
+            self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
         except Exception as exc:
+            self.close()
             raise RenderUnavailableError(gl_help(exc)) from exc
         finally:
             vis.offwidth, vis.offheight, quality.offsamples = saved
+        self._rect = mujoco.MjrRect(0, 0, self.width, self.height)
+        self._option = mujoco.MjvOption()
+        self.scene = self.new_scene()
         self._mjtRndFlag = mujoco.mjtRndFlag
         self._scratch = mujoco.MjvGeom()
         self._trail_cache: list[tuple[Any, ...]] = []
@@ -328,14 +342,48 @@ class MujocoFrames:
         self, camera: str | int | None = None, trail: Sequence[Sequence[float]] = ()
     ) -> np.ndarray:
         """An (height, width, 3) uint8 frame of the current `data`; `trail`: world points to join."""
+        return self.draw(self.fill(self.scene, camera, trail))
+
+    def new_scene(self) -> Any:
+        """An empty scene to `fill` (as many geoms as mujoco.Renderer's)."""
+        import mujoco
+
+        return mujoco.MjvScene(self.model, maxgeom=MAX_GEOMS)
+
+    def fill(
+        self, scene: Any, camera: str | int | None = None, trail: Sequence[Sequence[float]] = ()
+    ) -> Any:
+        """`scene` with the picture of the current `data` from a camera, `trail` drawn in."""
+        import mujoco
+
         cid = self.camera if camera is None else self._camera_id(camera)
-        r = self._renderer
-        r.update_scene(self.data, camera=cid)
-        r.scene.flags[self._mjtRndFlag.mjRND_SHADOW] = self.shadows
-        r.scene.flags[self._mjtRndFlag.mjRND_REFLECTION] = self.reflections
+        cam = mujoco.MjvCamera()
+        cam.fixedcamid = cid
+        if cid == -1:
+            cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+            mujoco.mjv_defaultFreeCamera(self.model, cam)
+        else:
+            cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+        mujoco.mjv_updateScene(
+            self.model, self.data, self._option, None, cam, mujoco.mjtCatBit.mjCAT_ALL.value, scene
+        )
+        scene.flags[self._mjtRndFlag.mjRND_SHADOW] = self.shadows
+        scene.flags[self._mjtRndFlag.mjRND_REFLECTION] = self.reflections
         if len(trail) > 1:
-            self._draw_trail(r.scene, trail)
-        return r.render()
+            self._draw_trail(scene, trail)
+        return scene
+
+    def draw(self, scene: Any) -> np.ndarray:
+        """Render a filled scene: a new (height, width, 3) uint8 frame, top row first."""
+        import mujoco
+
+        if self._context is None:
+            raise RuntimeError("these MujocoFrames are closed")
+        frame = np.empty((self.height, self.width, 3), dtype=np.uint8)
+        self._gl.make_current()  # another context of this thread may be current
+        mujoco.mjr_render(self._rect, scene, self._context)
+        mujoco.mjr_readPixels(frame, None, self._rect, self._context)
+        return frame[::-1].copy()  # GL's first row is the bottom one
 
     def _draw_trail(self, scene: Any, points: Sequence[Sequence[float]]) -> None:
         import mujoco
@@ -383,17 +431,125 @@ class MujocoFrames:
         )
 
     def close(self) -> None:
-        """Free the GL context."""
-        renderer = getattr(self, "_renderer", None)
-        if renderer is not None:
-            renderer.close()
-            self._renderer = None
+        """Free the GL context (on the thread that made it)."""
+        gl, context = getattr(self, "_gl", None), getattr(self, "_context", None)
+        self._gl = self._context = None
+        if context is not None:
+            gl.make_current()
+            context.free()
+        if gl is not None:
+            gl.free()
 
     def __del__(self) -> None:
         try:
             self.close()
         except Exception:
             pass
+
+
+class FrameStream:
+    """MujocoFrames whose GL work runs on a render thread of its own, frames handed on in order.
+
+    `submit` fills a scene with the current `data` on the calling thread (a few hundred
+    microseconds) and returns; the render thread draws it (MuJoCo releases the GIL in GL) and
+    calls `deliver(frame)`, so the caller simulates the next frame meanwhile. At most `depth`
+    scenes are in flight; `render` waits for its own frame, after every frame submitted before.
+    An error on the render thread is raised by the next call.
+    """
+
+    def __init__(
+        self,
+        model: Any,
+        data: Any,
+        width: int = 640,
+        height: int = 480,
+        camera: str = "overview",
+        depth: int = 3,
+        **options: Any,
+    ) -> None:
+        import queue
+        import threading
+
+        self._jobs: queue.Queue[tuple[Any, Callable[[np.ndarray], None]] | None] = queue.Queue()
+        self._free: queue.Queue[Any] = queue.Queue()
+        self._error: BaseException | None = None
+        self._stop = False
+        made: queue.Queue[MujocoFrames | BaseException] = queue.Queue()
+
+        def run() -> None:
+            try:
+                frames = MujocoFrames(model, data, width, height, camera, **options)
+            except BaseException as exc:
+                made.put(exc)
+                return
+            made.put(frames)
+            try:
+                self._serve(frames)
+            finally:
+                frames.close()
+
+        self._thread = threading.Thread(target=run, name="frame-stream", daemon=True)
+        self._thread.start()
+        got = made.get()
+        if isinstance(got, BaseException):
+            self._thread.join()
+            raise got
+        self.frames = got
+        for _ in range(max(1, int(depth))):
+            self._free.put(got.new_scene())
+
+    def _serve(self, frames: MujocoFrames) -> None:
+        """The render thread: draw queued scenes and deliver their frames until None."""
+        while True:
+            job = self._jobs.get()
+            if job is None:
+                return
+            scene, deliver = job
+            try:
+                if self._error is None and not self._stop:
+                    deliver(frames.draw(scene))
+            except BaseException as exc:  # raised by the caller's next call
+                self._error = exc
+            finally:
+                self._free.put(scene)
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def submit(
+        self, deliver: Callable[[np.ndarray], None], trail: Sequence[Sequence[float]] = ()
+    ) -> None:
+        """Take the current picture now; `deliver(frame)` gets it on the render thread."""
+        self._raise()
+        scene = self._free.get()
+        self._jobs.put((self.frames.fill(scene, None, trail), deliver))
+
+    def render(self, trail: Sequence[Sequence[float]] = ()) -> np.ndarray:
+        """The current picture, rendered after every frame submitted before it."""
+        import queue
+
+        done: queue.Queue[np.ndarray] = queue.Queue()
+        self.submit(done.put, trail)
+        while True:
+            try:
+                return done.get(timeout=0.05)
+            except queue.Empty:
+                self._raise()
+                if not self._thread.is_alive():
+                    raise RuntimeError("the render thread ended") from None
+
+    def close(self, wait: bool = True) -> None:
+        """Stop the render thread once it has delivered what was submitted, and free its GL
+        context; `wait=False` (after an error elsewhere) drops what is still queued and does
+        not wait for the thread."""
+        if not wait:
+            self._stop = True
+        self._jobs.put(None)
+        if wait:
+            self._thread.join()
+            self._raise()
 
 
 def world_to_pixel(

@@ -20,7 +20,7 @@ import numpy as np
 
 from dronenav_mj.maps import Cell
 from dronenav_mj.render import (
-    MujocoFrames,
+    FrameStream,
     action_positions,
     draw_overlay,
     fit_frame,
@@ -319,10 +319,18 @@ class _Film:
 
     def emit(self, frame: np.ndarray, t: float, copies: int = 1) -> None:
         """Append a frame of our own (`copies` times) with the overlay, drawn by the writer."""
+        self.deliver(t, copies)(frame)
+
+    def deliver(self, t: float, copies: int = 1) -> Callable[[np.ndarray], None]:
+        """What appends a frame rendered later with the overlay of now (episode time t)."""
         lines, origin = self.lines(t), (self.panel_x, 0)
-        self.writer.append(
-            frame, lambda f: draw_overlay(f, lines, origin), copies=copies, owned=True
-        )
+
+        def append(frame: np.ndarray) -> None:
+            self.writer.append(
+                frame, lambda f: draw_overlay(f, lines, origin), copies=copies, owned=True
+            )
+
+        return append
 
 
 class _GridView:
@@ -377,7 +385,11 @@ class _GridView:
 
 
 class _PhysicsView:
-    """MuJoCo frames of QuadNavEnv, sampled every 1/fps of sim time through its tick hook."""
+    """MuJoCo frames of QuadNavEnv, sampled every 1/fps of sim time through its tick hook.
+
+    The frames are drawn on a render thread (`FrameStream`) while the flight goes on; the last
+    frame of an episode waits for all before it.
+    """
 
     def __init__(
         self, env: Any, film: _Film, fps: int, width: int, height: int, camera: str
@@ -385,21 +397,27 @@ class _PhysicsView:
         self.base, self.film = env.unwrapped, film
         if not hasattr(self.base, "_tick_hook"):
             raise ValueError("this physics env offers no per-tick hook to sample frames from")
-        self.frames = MujocoFrames(self.base.model, self.base.data, width, height, camera)
+        self.stream = FrameStream(self.base.model, self.base.data, width, height, camera)
+        self._queued = False
         self.sampler = TickSampler(self.base.data, fps, self._sample)
         self._previous = self.base._tick_hook
         self.base._tick_hook = self.sampler
         self.trail: list[tuple[float, float, float]] = []
 
-    def _picture(self) -> np.ndarray:
+    def _trail_now(self) -> list[tuple[float, float, float]]:
         p = self.base.data.xpos[self.base.scene.drone_body]
         point = (float(p[0]), float(p[1]), float(p[2]))
         if not self.trail or math.dist(point, self.trail[-1]) > TRAIL_STEP:
             self.trail.append(point)
-        return self.frames.render(trail=[*self.trail, point])
+        return [*self.trail, point]
+
+    def _picture(self) -> np.ndarray:
+        self._queued = False
+        return self.stream.render(trail=self._trail_now())
 
     def _sample(self, t: float) -> None:
-        self.film.emit(self._picture(), t)
+        self._queued = True
+        self.stream.submit(self.film.deliver(t), trail=self._trail_now())
 
     @property
     def t(self) -> float:
@@ -418,7 +436,7 @@ class _PhysicsView:
 
     def close(self) -> None:
         self.base._tick_hook = self._previous
-        self.frames.close()
+        self.stream.close(wait=not self._queued)  # frames still queued: the video was dropped
 
 
 def _resolve(

@@ -335,3 +335,30 @@ def test_a_trail_drawn_again_and_grown_is_drawn_as_by_a_fresh_renderer(quad):
         fresh = MujocoFrames(quad.model, quad.data, 160, 120, "overview")
         assert np.array_equal(fresh.render(trail=t), img)
         fresh.close()
+
+
+def test_frame_stream_delivers_the_pictures_of_submit_time_in_order(quad):
+    from dronenav_mj.render import FrameStream
+
+    quad.reset(seed=0)
+    plain = MujocoFrames(quad.model, quad.data, 96, 64, "chase")
+    stream = FrameStream(quad.model, quad.data, 96, 64, "chase", depth=2)
+    got, want = [], []
+    for action in (mdp.RIGHT, mdp.UP, mdp.UP):
+        quad.step(action)  # the drone moves between pictures
+        want.append(plain.render())
+        stream.submit(got.append)
+    want.append(plain.render(trail=[(0.5, 0.5, 1.0), (1.5, 0.5, 1.0)]))
+    last = stream.render(trail=[(0.5, 0.5, 1.0), (1.5, 0.5, 1.0)])
+    assert len(got) == 3  # render waited for the frames before it
+    for a, b in zip([*got, last], want, strict=True):
+        assert np.array_equal(a, b)
+
+    def broken(frame):
+        raise OSError("disk full")
+
+    stream.submit(broken)
+    with pytest.raises(OSError, match="disk full"):
+        stream.render()
+    stream.close()
+    plain.close()
