@@ -38,6 +38,7 @@ class Scenario:
     goals: tuple[Cell, ...]
 
     def __post_init__(self) -> None:
+        _check_flat(self.grid)
         if len(self.starts) != len(self.goals) or not self.starts:
             raise ValueError("a scenario needs as many goals as starts, at least one")
         pairs = list(zip(self.starts, self.goals))
@@ -51,6 +52,11 @@ class Scenario:
     def agents(self) -> int:
         """Number of drones."""
         return len(self.starts)
+
+
+def _check_flat(grid: GridMap) -> None:
+    if grid.height:
+        raise ValueError(f"{grid.name or 'map'}: 3D maps are not supported with several drones")
 
 
 def parse_scen(text: str, source: str = "<scen>") -> list[ScenEntry]:
@@ -101,6 +107,7 @@ def random_scenario(
     grid: GridMap, agents: int, seed: int = 0, allow_wait: bool = False, tries: int = 1000
 ) -> Scenario:
     """K distinct starts and K distinct goals in the start's component, drawn until solvable."""
+    _check_flat(grid)
     cells = sorted(grid.reachable_from(grid.start))
     if agents > len(cells) - 1:
         raise ValueError(f"{agents} drones do not fit {len(cells)} connected free cells")

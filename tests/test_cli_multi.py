@@ -55,6 +55,7 @@ def test_video_of_a_run_and_of_the_cbs_plan(run, tmp_path, capsys):
         (["--algo", "nope"], "unknown algo 'nope'"),
         (["--set", "nope=1", "--algo", "dqn", "--independent"], "unknown key 'nope'"),
         (["--agents", "3", "--scen", "missing.scen"], "is not a file"),
+        (["--map", "random3d:5:3:0.1:0"], "3D maps are not supported with several drones"),
     ],
 )
 def test_bad_training_input_is_one_line_and_writes_nothing(tmp_path, capsys, args, message):
