@@ -122,6 +122,10 @@ def aggregate(results: list[dict], profile: Any) -> dict[str, Any]:
         from dronenav_mj.experiments import stochastic
 
         sections["stochastic"] = stochastic.aggregate(results, profile.stochastic)
+    if getattr(profile, "three_d", None) is not None:
+        from dronenav_mj.experiments import stochastic
+
+        sections["three_d"] = stochastic.aggregate(results, profile.three_d)
     if getattr(profile, "multi", None) is not None:
         from dronenav_mj.experiments.multi import aggregate_multi
 
@@ -245,6 +249,10 @@ def write_report(
         from dronenav_mj.experiments.stochastic import report_lines
 
         lines += report_lines(out, payload)
+    if payload.get("three_d"):
+        from dronenav_mj.experiments.stochastic import report_lines
+
+        lines += report_lines(out, payload, "three_d")
     if payload.get("multi") is not None:
         from dronenav_mj.experiments import multi
 

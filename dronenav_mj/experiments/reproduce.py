@@ -13,7 +13,7 @@ from typing import Any
 
 from dronenav_mj.experiments.multi import MultiSection, trial_specs
 from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE, EvalSpec, Trial, run_trials
-from dronenav_mj.experiments.stochastic import StochasticSpec
+from dronenav_mj.experiments.stochastic import Setting, StochasticSpec
 
 TIMING_HEARTBEAT_S = 60.0
 """Seconds between rewrites of timing.json while trials run."""
@@ -66,12 +66,47 @@ class Profile:
     """The stochastic, non-stationary section (experiments/stochastic.py; None: not run)."""
     multi: MultiSection | None = None
     """The multi-drone section (experiments/multi.py; None: not run)."""
+    three_d: StochasticSpec | None = None
+    """The 3D section: Q-learning vs DQN on two 3D maps (the stochastic section's machinery)."""
 
 
 STOCHASTIC = StochasticSpec(
     seeds=10, episodes=500, eval_every=25, eval_episodes=20, physics_episodes=5, max_steps=100
 )
 """The stochastic section of `--profile stochastic` and `--full`."""
+THREE_D_SETTINGS = (Setting("detour3d", "detour3d"), Setting("random3d", "random3d:12:6:0.3:0"))
+"""detour3d (8×8×4, A* 15 over a wall, Manhattan 7) and a random 12×12×6 map (seed 0)."""
+THREE_D = StochasticSpec(
+    seeds=10,
+    episodes=1000,
+    eval_every=50,
+    eval_episodes=1,
+    physics_episodes=1,
+    max_steps=200,
+    settings=THREE_D_SETTINGS,
+    algos=("qlearning", "dqn"),
+    key="three_d",
+    prefix="3d",
+    title="Three-dimensional navigation",
+    comparisons=(("dqn", "qlearning", "DQN beats tabular Q-learning"),),
+)
+"""The 3D section of `--profile 3d` and `--full`: fixed start and goal, so one greedy episode
+per world is the whole evaluation."""
+THREE_D_TINY = StochasticSpec(
+    seeds=2,
+    episodes=30,
+    eval_every=10,
+    eval_episodes=1,
+    physics_episodes=1,
+    max_steps=40,
+    settings=(Setting("detour3d", "detour3d"),),
+    algos=("qlearning", "dqn"),
+    key="three_d",
+    prefix="3d",
+    title="Three-dimensional navigation",
+    comparisons=(("dqn", "qlearning", "DQN beats tabular Q-learning"),),
+)
+"""A seconds-long 3D section (`--profile 3d-tiny`, the tests)."""
 MULTI = MultiSection()
 """The multi-drone section of `--profile multi` and `--full` (budgets in its defaults)."""
 MULTI_TINY = MultiSection(
@@ -144,6 +179,7 @@ PROFILES = {
         family_seeds=3,
         stochastic=STOCHASTIC,
         multi=MULTI,
+        three_d=THREE_D,
     ),
     "stochastic": Profile(
         name="stochastic",
@@ -163,6 +199,17 @@ PROFILES = {
             **_SECTION_ONLY,  # type: ignore[arg-type]
         )
         for name, section in (("multi", MULTI), ("multi-tiny", MULTI_TINY))
+    },
+    **{
+        name: Profile(
+            name=name,
+            seeds=spec.seeds,
+            episodes=spec.episodes,
+            eval_every=spec.eval_every,
+            three_d=spec,
+            **_SECTION_ONLY,  # type: ignore[arg-type]
+        )
+        for name, spec in (("3d", THREE_D), ("3d-tiny", THREE_D_TINY))
     },
 }
 
@@ -213,6 +260,8 @@ def build_trials(profile: Profile, with_algos: tuple[str, ...] = ()) -> list[Tri
         raise ValueError(f"--with-algo: the {profile.name} profile runs no head-to-head trials")
     if profile.multi is not None:
         trials += [Trial(name, run, tags=tags) for name, run, tags in trial_specs(profile.multi)]
+    if profile.three_d is not None:
+        trials += stochastic.build_trials(profile.three_d)
     return trials
 
 

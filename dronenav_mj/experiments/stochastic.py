@@ -86,6 +86,15 @@ class StochasticSpec:
     """The algorithms, each with its default config."""
     obs: str = "relative"
     """The observation of every run (with the phase on mover maps)."""
+    key: str = GROUP
+    """The section's name: its trials' group tag, its key in the profile and the results, and
+    its figures' prefix (the 3D section is this section's machinery on other settings)."""
+    prefix: str = "sto"
+    """Start of its trials' names."""
+    title: str = "Stochastic and non-stationary worlds"
+    """Heading of its part of report.md."""
+    comparisons: tuple[tuple[str, str, str], ...] = COMPARISONS
+    """(X, Y, claim) pairs of its claims table."""
 
     def __post_init__(self) -> None:
         for name in ("seeds", "episodes", "eval_every", "eval_episodes", "max_steps"):
@@ -125,21 +134,18 @@ def build_trials(spec: StochasticSpec, with_algos: tuple[str, ...] = ()) -> list
                     obs_mode=spec.obs,
                     env=env,
                 )
-                tags = dict(group=GROUP, setting=setting.name, algo=algo, obs=spec.obs, seed=s)
-                trials.append(
-                    Trial(
-                        f"sto-{setting.name}-{algo}-s{s}", run, evals, spec.eval_every, None, tags
-                    )
-                )
+                tags = dict(group=spec.key, setting=setting.name, algo=algo, obs=spec.obs, seed=s)
+                name = f"{spec.prefix}-{setting.name}-{algo}-s{s}"
+                trials.append(Trial(name, run, evals, spec.eval_every, None, tags))
     return trials
 
 
-def _runs(results: list[dict]) -> dict[tuple[str, str], list[dict]]:
-    """Successful trials of the section by (setting, algo), in trial order."""
+def _runs(results: list[dict], group: str = GROUP) -> dict[tuple[str, str], list[dict]]:
+    """Successful trials of the section (`group`) by (setting, algo), in trial order."""
     out: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for r in results:
         tags = r.get("tags", {})
-        if "error" not in r and tags.get("group") == GROUP:
+        if "error" not in r and tags.get("group") == group:
             out[(tags["setting"], tags["algo"])].append(r)
     return dict(out)
 
@@ -193,7 +199,7 @@ def _verdict_row(claim: str, setting: str, metric: tuple, x: Any, y: Any) -> dic
 
 def aggregate(results: list[dict], spec: StochasticSpec) -> dict[str, Any]:
     """The section's table, claims (per setting and pooled over settings) and agreement."""
-    runs = _runs(results)
+    runs = _runs(results, spec.key)
     per_run = {k: [scores(r, spec.episodes) for r in rs] for k, rs in runs.items()}
     table = {}
     for (setting, algo), rows in per_run.items():
@@ -205,7 +211,7 @@ def aggregate(results: list[dict], spec: StochasticSpec) -> dict[str, Any]:
         }
     claims = []
     settings = [s.name for s in spec.settings]
-    for x_algo, y_algo, text in COMPARISONS:
+    for x_algo, y_algo, text in spec.comparisons:
         for metric in METRICS:
             pooled_x, pooled_y = [], []
             for setting in settings:
@@ -271,14 +277,15 @@ def _fmt_iqm(stat: dict[str, float], digits: int = 2) -> str:
     return f"{stat['iqm']:.{digits}f} [{stat['iqm_lo']:.{digits}f}, {stat['iqm_hi']:.{digits}f}]"
 
 
-def report_lines(out: Path, payload: dict[str, Any]) -> list[str]:
-    """The section of report.md: what ran, the table, the claims, the agreement, figures."""
-    section = payload["stochastic"]
-    spec = payload["profile"]["stochastic"]
+def report_lines(out: Path, payload: dict[str, Any], section_key: str = GROUP) -> list[str]:
+    """The section (`section_key`) of report.md: what ran, the table, the claims, the agreement,
+    figures."""
+    section = payload[section_key]
+    spec = payload["profile"][section_key]
     settings = [Setting(**s) for s in spec["settings"]]
     lines = [
         "",
-        "## Stochastic and non-stationary worlds",
+        f"## {spec.get('title', 'Stochastic and non-stationary worlds')}",
         "",
         f"{len(spec['algos'])} algorithms × {len(settings)} settings × {spec['seeds']} seeds, "
         f"{spec['episodes']} training episodes each, `{spec['obs']}` observation (the phase added "
@@ -349,34 +356,36 @@ def report_lines(out: Path, payload: dict[str, Any]) -> list[str]:
             f"| `{d['name']}` | {d['episode']} | {d['grid']} | {d['physics']} |"
             for d in agree["differing"]
         ]
-    lines += _figure_lines(out, payload, settings)
+    lines += _figure_lines(out, payload, settings, section_key)
     return lines
 
 
-def _figure_lines(out: Path, payload: dict[str, Any], settings: list[Setting]) -> list[str]:
+def _figure_lines(
+    out: Path, payload: dict[str, Any], settings: list[Setting], key: str = GROUP
+) -> list[str]:
     """IQM learning curves per setting and interval estimates of the greedy scores."""
     try:
-        written = make_figures(payload, out / "runs", out / "figures", settings)
+        written = make_figures(payload, out / "runs", out / "figures", settings, key)
     except Exception as exc:  # figures are an extra: the numbers above stand without them
         return ["", f"(figures could not be drawn: {type(exc).__name__}: {exc})"]
     return ["", *[f"![{p.stem}](figures/{p.name})" for p in written]]
 
 
 def make_figures(
-    payload: dict[str, Any], runs: Path, out: Path, settings: list[Setting]
+    payload: dict[str, Any], runs: Path, out: Path, settings: list[Setting], key: str = GROUP
 ) -> list[Path]:
-    """stochastic_curves_<setting>.png for every setting and stochastic_intervals.png."""
+    """<key>_curves_<setting>.png for every setting and <key>_intervals.png (key: stochastic)."""
     from dronenav_mj.experiments.figures import _intervals, _learning_curves
 
-    by_key = _runs(payload["trials"])
+    by_key = _runs(payload["trials"], key)
     if not by_key:
         return []
     out.mkdir(parents=True, exist_ok=True)
-    budget = int(payload["profile"]["stochastic"]["episodes"])
+    budget = int(payload["profile"][key]["episodes"])
     written = []
     for setting in settings:
         groups = {algo: rs for (s, algo), rs in by_key.items() if s == setting.name}
-        path = out / f"stochastic_curves_{setting.name.replace('+', '_')}.png"
+        path = out / f"{key}_curves_{setting.name.replace('+', '_')}.png"
         written.append(_learning_curves(groups, runs, path))
     score_sets = {
         f"{algo} ({s})": {
@@ -386,5 +395,5 @@ def make_figures(
         }
         for (s, algo), rs in by_key.items()
     }
-    written.append(_intervals(score_sets, out / "stochastic_intervals.png"))
+    written.append(_intervals(score_sets, out / f"{key}_intervals.png"))
     return [p for p in written if p is not None]
