@@ -7,7 +7,7 @@ import platform
 import sys
 import threading
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -92,19 +92,8 @@ THREE_D = StochasticSpec(
 )
 """The 3D section of `--profile 3d` and `--full`: fixed start and goal, so one greedy episode
 per world is the whole evaluation."""
-THREE_D_TINY = StochasticSpec(
-    seeds=2,
-    episodes=30,
-    eval_every=10,
-    eval_episodes=1,
-    physics_episodes=1,
-    max_steps=40,
-    settings=(Setting("detour3d", "detour3d"),),
-    algos=("qlearning", "dqn"),
-    key="three_d",
-    prefix="3d",
-    title="Three-dimensional navigation",
-    comparisons=(("dqn", "qlearning", "DQN beats tabular Q-learning"),),
+THREE_D_TINY = replace(
+    THREE_D, seeds=2, episodes=30, eval_every=10, max_steps=40, settings=THREE_D_SETTINGS[:1]
 )
 """A seconds-long 3D section (`--profile 3d-tiny`, the tests)."""
 MULTI = MultiSection()
