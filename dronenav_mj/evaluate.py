@@ -51,39 +51,94 @@ def random_policy(seed: int = 0) -> Policy:
     return lambda obs, info: int(rng.integers(4))
 
 
+def episode_outcome(info: dict[str, Any], truncated: bool, ended: bool = True) -> str:
+    """How an episode ended, from its last step's info: success, collision, unstable or
+    timeout; `running` while it goes on, `cut` when it was stopped early (`ended` False)."""
+    if not ended:
+        return "cut"
+    if info.get("is_success"):
+        return "success"
+    if info.get("collision"):
+        return "collision"
+    if info.get("unstable"):
+        return "unstable"
+    return "timeout" if truncated else "running"
+
+
+ActionHook = Callable[[Cell, int], None]
+"""Called as hook(cell before, action) just before each step of a rollout."""
+StepHook = Callable[[Cell, int, float, dict[str, Any]], None]
+"""Called as hook(cell before, action, reward, info) after each step of a rollout."""
+
+
 def rollout(
     env: gym.Env,
     policy: Policy,
     seed: int | None = None,
     options: dict[str, Any] | None = None,
+    *,
+    max_steps: int | None = None,
+    on_reset: Callable[[np.ndarray, dict[str, Any]], None] | None = None,
+    on_action: ActionHook | None = None,
+    on_step: StepHook | None = None,
+    trajectory: bool = False,
 ) -> dict[str, Any]:
-    """Run one episode; return its outcome, length, return, cells and (physics) flight figures."""
-    obs, info = env.reset(seed=seed, options=options)
+    """Run one episode; return its outcome, length, return, cells and (physics) flight figures.
+
+    The one episode loop of evaluation, videos, figures and the browser view: `max_steps` cuts
+    the episode after that many actions (outcome "cut"); `on_reset(obs, info)`, `on_action` and
+    `on_step` see it as it runs; `trajectory=True` adds the physics world's per-tick
+    (sim_time, x, y, z) rows of the whole flight as `result["trajectory"]` (a numpy array).
+    """
     base = env.unwrapped
-    start, goal = base.cell, base.goal
-    odometer = _Odometer(base) if hasattr(base, "_tick_hook") else None
-    cells: list[Cell] = [start]
-    total, length = 0.0, 0
-    physics_steps, flight_time = 0, 0.0
-    min_clearance = math.inf
-    terminated = truncated = False
-    while not (terminated or truncated):
-        action = policy(obs, info)
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += float(reward)
-        length += 1
-        cells.append(tuple(info["cell"]))
-        physics_steps += int(info.get("physics_steps", 0))
-        flight_time += float(info.get("action_time", 0.0))
-        if "min_clearance" in info:
-            min_clearance = min(min_clearance, float(info["min_clearance"]))
-    if odometer is not None:
-        odometer.detach()
+    physics = hasattr(base, "record_trajectory")
+    recorded = physics and base.record_trajectory
+    if trajectory and physics:
+        base.record_trajectory = True
+    pieces: list[np.ndarray] = []
+    try:
+        obs, info = env.reset(seed=seed, options=options)
+        start, goal = base.cell, base.goal
+        if on_reset is not None:
+            on_reset(obs, info)
+        odometer = _Odometer(base) if physics else None
+        cells: list[Cell] = [start]
+        total, length = 0.0, 0
+        physics_steps, flight_time = 0, 0.0
+        min_clearance = math.inf
+        terminated = truncated = False
+        while not (terminated or truncated):
+            if max_steps is not None and length >= max_steps:
+                break
+            before = base.cell
+            action = policy(obs, info)
+            if on_action is not None:
+                on_action(before, int(action))
+            obs, reward, terminated, truncated, info = env.step(action)
+            total += float(reward)
+            length += 1
+            cells.append(tuple(info["cell"]))
+            physics_steps += int(info.get("physics_steps", 0))
+            flight_time += float(info.get("action_time", 0.0))
+            if "min_clearance" in info:
+                min_clearance = min(min_clearance, float(info["min_clearance"]))
+            if trajectory and physics:
+                trace = info["trajectory"] if recorded else info.pop("trajectory")
+                pieces.append(trace if not pieces else trace[1:])
+            if on_step is not None:
+                on_step(before, int(action), float(reward), info)
+        if odometer is not None:
+            odometer.detach()
+    finally:
+        if physics:
+            base.record_trajectory = recorded
+    ended = terminated or truncated
     success = bool(info.get("is_success"))
     optimum = optimal_length(base.grid, start, goal)
     result: dict[str, Any] = {
         "start": list(start),
         "goal": list(goal),
+        "outcome": episode_outcome(info, truncated, ended),
         "success": success,
         "collision": bool(info.get("collision")),
         "unstable": bool(info.get("unstable", False)),
@@ -101,6 +156,8 @@ def rollout(
             flown_distance=odometer.distance if odometer is not None else math.nan,
             min_clearance=min_clearance,
         )
+    if trajectory and physics:
+        result["trajectory"] = np.concatenate(pieces) if pieces else np.zeros((0, 4))
     return result
 
 
@@ -108,10 +165,10 @@ class _Odometer:
     """Horizontal distance flown, summed at every controller tick of a physics env."""
 
     def __init__(self, env: Any) -> None:
-        self.env, self.previous = env, env._tick_hook
+        self.env, self.previous = env, env.on_tick
         self.distance = 0.0
         self.last = (float(env.data.qpos[0]), float(env.data.qpos[1]))
-        env._tick_hook = self
+        env.on_tick = self
 
     def __call__(self, env: Any) -> None:
         x, y = float(env.data.qpos[0]), float(env.data.qpos[1])
@@ -122,7 +179,7 @@ class _Odometer:
 
     def detach(self) -> None:
         """Give the env its previous hook back."""
-        self.env._tick_hook = self.previous
+        self.env.on_tick = self.previous
 
 
 def evaluate(

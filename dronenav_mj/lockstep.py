@@ -189,7 +189,7 @@ def fit_lockstep(
     writes them) and its trained agent, an ordinary Agent."""
     from tqdm import tqdm
 
-    from dronenav_mj.train import _plain
+    from dronenav_mj.train import metrics_row
 
     k = len(cfgs)
     budget = np.array([c.episodes for c in cfgs])
@@ -228,21 +228,17 @@ def fit_lockstep(
             for pos, st in zip(done_pos, stats):
                 i = int(a[pos])
                 env_steps[i] += length[i]
-                row = {
-                    "episode": len(rows[i]) + 1,
-                    "env_steps": int(env_steps[i]),
-                    "return": round(float(ret[i]), 6),
-                    "length": int(length[i]),
-                    "success": int(bool(success[i])),
-                    "collision": int(bool(collision[i])),
-                    "off_grid": int(off[i]),
-                    "epsilon": _plain(st.get("epsilon", np.nan)),
-                    "loss": _plain(st.get("loss", np.nan)),
-                    "wall_s": wall,
-                }
-                for key, value in st.items():
-                    if key not in row:
-                        row[key] = _plain(value)
+                row = metrics_row(
+                    len(rows[i]) + 1,
+                    env_steps[i],
+                    ret[i],
+                    length[i],
+                    success[i],
+                    collision[i],
+                    off[i],
+                    st,
+                    wall,
+                )
                 rows[i].append(row)
                 if on_episode is not None:
                     on_episode(i, row, lambda pos=int(pos): learner.lane_agent(pos))

@@ -359,10 +359,14 @@ def greedy_path(run: Run) -> dict[str, Any]:
 
 
 def _outcome(r: dict[str, Any]) -> str:
-    for name in ("success", "collision", "unstable", "timeout"):
-        if r.get(name):
-            return name
-    return "stopped"
+    """A rollout's outcome (eval.json files written before rollouts named it: from its flags)."""
+    if "outcome" in r:
+        return r["outcome"]
+    from dronenav_mj.evaluate import episode_outcome
+
+    flags = {"is_success": r.get("success"), "collision": r.get("collision")}
+    flags["unstable"] = r.get("unstable")
+    return episode_outcome(flags, bool(r.get("timeout")))
 
 
 def _draw_map(ax: Any, grid: GridMap, start: Cell, goal: Cell, radius: float = 0.3) -> None:
@@ -541,7 +545,7 @@ def physics_available() -> bool:
 def fly_greedy(run: Run, max_steps: int | None = None) -> dict[str, Any]:
     """Fly the run's greedy agent in the physics world; per-tick positions and pillar clearance."""
     from dronenav_mj.agents.registry import load_agent
-    from dronenav_mj.evaluate import agent_policy
+    from dronenav_mj.evaluate import agent_policy, rollout
     from dronenav_mj.sim.rules import box_distance
     from dronenav_mj.sim.scene import cell_centre, voxel_boxes
     from dronenav_mj.train import env_from_config
@@ -574,33 +578,36 @@ def fly_greedy(run: Run, max_steps: int | None = None) -> dict[str, Any]:
         xy.append((float(p[0]), float(p[1])))
         heights.append(float(p[2]))
 
-    previous = base._tick_hook
-    try:
-        obs, info = env.reset(seed=run.cfg.seed, options={"start": grid.start, "goal": grid.goal})
+    last: dict[str, Any] = {}
+
+    def stepped(before: Any, action: int, reward: float, info: dict[str, Any]) -> None:
+        action_ends.append(float(base.data.time))
+        last.clear()
+        last.update(info)
+
+    def started(obs: Any, info: dict[str, Any]) -> None:
         sample()
-        base._tick_hook = sample
-        cells = [base.cell]
-        terminated = truncated = False
-        steps = 0
-        while not (terminated or truncated) and steps < cap:
-            obs, _, terminated, truncated, info = env.step(policy(obs, info))
-            steps += 1
-            cells.append(tuple(info["cell"]))
-            action_ends.append(float(base.data.time))
+        base.on_tick = sample
+
+    previous = base.on_tick
+    try:
+        r = rollout(
+            env,
+            policy,
+            seed=run.cfg.seed,
+            options={"start": grid.start, "goal": grid.goal},
+            max_steps=cap,
+            on_reset=started,
+            on_step=stepped,
+        )
     finally:
-        base._tick_hook = previous
+        base.on_tick = previous
         env.close()
-    outcome = (
-        "success"
-        if info.get("is_success")
-        else "collision"
-        if info.get("collision")
-        else "unstable"
-        if info.get("unstable")
-        else "timeout"
-        if truncated
-        else f"stopped after {steps} steps"
-    )
+    cells = [tuple(c) for c in r["cells"]]
+    outcome = r["outcome"]
+    if outcome == "cut":
+        outcome = f"stopped after {r['length']} steps"
+    info = last
     pts = np.asarray(xy, dtype=np.float64)
     if grid.height:  # a stack's boxes: the 3D distance to the nearest box surface
         boxes = voxel_boxes(grid, base.scene.config)

@@ -20,6 +20,8 @@ from dronenav_mj.agents.base import Agent, EnvSpec, coerce
 from dronenav_mj.io import atomic_write_bytes, save_checkpoint, write_json
 from dronenav_mj.maps import Cell, load_map
 from dronenav_mj.runlog import METRIC_COLUMNS, RunLog, metrics_csv
+from dronenav_mj.sim.airframe import get_airframe
+from dronenav_mj.sim.rules import PhysicsParams
 
 __all__ = ["METRIC_COLUMNS", "metrics_csv"]  # the metrics format lives in runlog
 
@@ -32,20 +34,11 @@ GRID_ENV_KEYS: dict[str, Any] = {
     "allow_wait": False,
 }
 PHYSICS_ENV_KEYS: dict[str, Any] = {
-    "wind": 0.0,
-    "gust": 0.0,
-    "mass_jitter": 0.0,
-    "sensor_noise": 0.0,
-    "max_action_time": 2.0,
-    "cell_size": 1.0,
-    "altitude": 1.0,
-    "airframe": "quadrotor",
-    "physics_hz": 500,
-    "control_hz": 100,
-    "drag_xy": 0.0,
-    "drag_z": 0.0,
-    "ground_effect": False,
+    key: getattr(get_airframe(PhysicsParams.airframe), key) if value is None else value
+    for key, value in asdict(PhysicsParams()).items()
 }
+"""Env keys of the physics world only: the fields of sim.rules.PhysicsParams and their defaults
+(cell size and altitude: the default airframe's)."""
 
 
 @dataclass
@@ -277,21 +270,10 @@ def fit(
                 break
         env_steps += length
         stats = agent.end_episode()
-        row = {
-            "episode": episode + 1,
-            "env_steps": env_steps,
-            "return": round(ep_return, 6),
-            "length": length,
-            "success": int(success),
-            "collision": int(collision),
-            "off_grid": off_grid,
-            "epsilon": _plain(stats.get("epsilon", math.nan)),
-            "loss": _plain(stats.get("loss", math.nan)),
-            "wall_s": round(time.perf_counter() - t0, 4),
-        }
-        for key, value in stats.items():
-            if key not in row:
-                row[key] = _plain(value)
+        wall = time.perf_counter() - t0
+        row = metrics_row(
+            episode + 1, env_steps, ep_return, length, success, collision, off_grid, stats, wall
+        )
         rows.append(row)
         if on_episode is not None:
             on_episode(row)
@@ -374,18 +356,18 @@ def fit_vector(
         off += np.where(done, final.get("off_grid", False), info.get("off_grid", False))
         for i in np.flatnonzero(done):
             stats = agent.end_episode()
-            row = {
-                "episode": len(rows) + 1,
-                "env_steps": env_steps,
-                "return": round(float(ret[i]), 6),
-                "length": int(length[i]),
-                "success": int(bool(final["is_success"][i])),
-                "collision": int(bool(final["collision"][i])),
-                "off_grid": int(off[i]),
-                "epsilon": _plain(stats.get("epsilon", math.nan)),
-                "loss": _plain(stats.get("loss", math.nan)),
-                "wall_s": round(time.perf_counter() - t0, 4),
-            }
+            row = metrics_row(
+                len(rows) + 1,
+                env_steps,
+                ret[i],
+                length[i],
+                final["is_success"][i],
+                final["collision"][i],
+                off[i],
+                stats,
+                time.perf_counter() - t0,
+                extras=False,
+            )
             rows.append(row)
             if on_episode is not None:
                 on_episode(row)
@@ -413,6 +395,39 @@ def fit_vector(
 def _plain(value: Any) -> Any:
     """Numpy scalars as Python numbers (checkpoints must load with weights_only=True)."""
     return value.item() if isinstance(value, np.generic) else value
+
+
+def metrics_row(
+    episode: int,
+    env_steps: int,
+    ret: float,
+    length: int,
+    success: bool,
+    collision: bool,
+    off_grid: int,
+    stats: dict[str, Any],
+    wall_s: float,
+    extras: bool = True,
+) -> dict[str, Any]:
+    """One metrics.csv row of a finished episode (METRIC_COLUMNS, then with `extras` the
+    agent's other stats); every training loop builds its rows here."""
+    row = {
+        "episode": int(episode),
+        "env_steps": int(env_steps),
+        "return": round(float(ret), 6),
+        "length": int(length),
+        "success": int(bool(success)),
+        "collision": int(bool(collision)),
+        "off_grid": int(off_grid),
+        "epsilon": _plain(stats.get("epsilon", math.nan)),
+        "loss": _plain(stats.get("loss", math.nan)),
+        "wall_s": round(wall_s, 4),
+    }
+    if extras:
+        for key, value in stats.items():
+            if key not in row:
+                row[key] = _plain(value)
+    return row
 
 
 CHECKPOINT = "checkpoint.pt"

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from dronenav_mj.evaluate import rollout
 from dronenav_mj.maps import Cell
 from dronenav_mj.render import (
     FrameStream,
@@ -272,17 +273,6 @@ def check_video_args(out: Path, fps: int, size: tuple[int, int]) -> None:
 # ---------------------------------------------------------------- make_video
 
 
-def episode_outcome(info: dict[str, Any], truncated: bool) -> str:
-    """success, collision, unstable or timeout from an episode's last step."""
-    if info.get("is_success"):
-        return "success"
-    if info.get("collision"):
-        return "collision"
-    if info.get("unstable"):
-        return "unstable"
-    return "timeout" if truncated else "running"
-
-
 class _Film:
     """Writes frames with the episode's state (step, action, reward, outcome) drawn on them."""
 
@@ -395,13 +385,13 @@ class _PhysicsView:
         self, env: Any, film: _Film, fps: int, width: int, height: int, camera: str
     ) -> None:
         self.base, self.film = env.unwrapped, film
-        if not hasattr(self.base, "_tick_hook"):
+        if not hasattr(self.base, "on_tick"):
             raise ValueError("this physics env offers no per-tick hook to sample frames from")
         self.stream = FrameStream(self.base.model, self.base.data, width, height, camera)
         self._queued = False
         self.sampler = TickSampler(self.base.data, fps, self._sample)
-        self._previous = self.base._tick_hook
-        self.base._tick_hook = self.sampler
+        self._previous = self.base.on_tick
+        self.base.on_tick = self.sampler
         self.trail: list[tuple[float, float, float]] = []
 
     def _trail_now(self) -> list[tuple[float, float, float]]:
@@ -435,7 +425,7 @@ class _PhysicsView:
         return self._picture()
 
     def close(self) -> None:
-        self.base._tick_hook = self._previous
+        self.base.on_tick = self._previous
         self.stream.close(wait=not self._queued)  # frames still queued: the video was dropped
 
 
@@ -537,24 +527,32 @@ def make_video(
             base = env.unwrapped
             names = action_names(base.grid)
             with tqdm(total=episodes, disable=not progress, desc="video", unit="ep") as bar:
-                for ep in range(episodes):
-                    obs, info = env.reset(seed=seed if ep == 0 else None)
-                    film.begin(ep)
-                    view.start()
+                shown = view
+
+                def started(obs: np.ndarray, info: dict[str, Any]) -> None:
+                    shown.start()
                     film.status = "flying"
-                    terminated = truncated = False
-                    while not (terminated or truncated):
-                        if max_steps is not None and film.step >= max_steps:
-                            break
-                        action = int(act(obs, info))
-                        before = base.cell
-                        film.step += 1
-                        film.action = names[action]
-                        obs, reward, terminated, truncated, info = env.step(action)
-                        view.stepped(before, action, float(reward), info)
-                        bar.set_postfix(step=film.step, frames=writer.frames)
-                    ended = terminated or truncated
-                    outcomes.append(episode_outcome(info, truncated) if ended else "cut")
+
+                def acting(before: Cell, action: int) -> None:
+                    film.step += 1
+                    film.action = names[action]
+
+                def stepped(before: Cell, action: int, reward: float, info: dict) -> None:
+                    shown.stepped(before, action, reward, info)
+                    bar.set_postfix(step=film.step, frames=writer.frames)
+
+                for ep in range(episodes):
+                    film.begin(ep)
+                    result = rollout(
+                        env,
+                        lambda obs, info: int(act(obs, info)),
+                        seed=seed if ep == 0 else None,
+                        max_steps=max_steps,
+                        on_reset=started,
+                        on_action=acting,
+                        on_step=stepped,
+                    )
+                    outcomes.append(result["outcome"])
                     times.append(view.t)
                     film.status = outcomes[-1]
                     film.emit(view.last(), view.t, copies=hold)

@@ -125,7 +125,8 @@ def watch(
 ) -> dict[str, Any]:
     """Fly `episodes` greedy episodes live in the browser, then replay them `replays` times
     (None: until Ctrl-C or the viewer closes); returns the outcomes."""
-    from dronenav_mj.video import _resolve, episode_outcome
+    from dronenav_mj.evaluate import rollout
+    from dronenav_mj.video import _resolve
 
     if world not in (None, "physics"):
         raise ValueError("watch shows the physics world: use --world physics (or leave it out)")
@@ -148,17 +149,18 @@ def watch(
                 raise RuntimeError("MuJoCo's web viewer stopped before serving the scene")
             handle.sync()
         print(f"{READY} http://localhost:{port}/ ({label}; Ctrl-C to stop)", flush=True)
-        base._tick_hook = stream.tick
+        base.on_tick = stream.tick
         for ep in range(episodes):
-            obs, info = env.reset(seed=seed if ep == 0 else None)
-            stream.restart()
-            terminated = truncated = False
-            while not (terminated or truncated):
-                obs, _, terminated, truncated, info = env.step(int(act(obs, info)))
-            outcomes.append(episode_outcome(info, truncated))
+            result = rollout(
+                env,
+                lambda obs, info: int(act(obs, info)),
+                seed=seed if ep == 0 else None,
+                on_reset=lambda obs, info: stream.restart(),
+            )
+            outcomes.append(result["outcome"])
             print(f"episode {ep + 1}: {outcomes[-1]}", flush=True)
             stream.hold(END_HOLD_S)
-        base._tick_hook = None
+        base.on_tick = None
         done = 0
         while replays is None or done < replays:
             stream.replay()
@@ -166,7 +168,7 @@ def watch(
     except KeyboardInterrupt:
         pass
     finally:
-        base._tick_hook = None
+        base.on_tick = None
         handle.close()
         env.close()
     return {"outcomes": outcomes, "label": label, "port": port}

@@ -90,9 +90,9 @@ def save_still(path: Path, fraction: float = 0.5) -> float:
             shot["frame"] = renderer.render(trail=trail[::2])
             shot["t"] = float(env.data.time)
 
-    env._tick_hook = hook
+    env.on_tick = hook
     rollout(env, astar_policy(env), seed=0)
-    env._tick_hook = None
+    env.on_tick = None
     renderer.close()
     env.close()
     path.parent.mkdir(parents=True, exist_ok=True)

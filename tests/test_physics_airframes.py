@@ -117,7 +117,7 @@ def test_drag_is_the_body_frame_linear_law_and_off_by_default() -> None:
     env.reset(seed=0)
     seen: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     body = env.scene.drone_body
-    env._tick_hook = lambda e: seen.append(
+    env.on_tick = lambda e: seen.append(
         (e.data.xfrc_applied[body, :3].copy(), e.data.qvel[:3].copy(), e.data.qpos[3:7].copy())
     )
     env.step(3)
@@ -162,7 +162,7 @@ def test_ground_effect_is_cheeseman_bennett_on_the_thrust_and_off_by_default() -
     env.reset(seed=0)
     seen = []
     body = env.scene.drone_body
-    env._tick_hook = lambda e: seen.append(
+    env.on_tick = lambda e: seen.append(
         (e.data.xfrc_applied[body, :3].copy(), e.data.ctrl.copy(), e.data.qpos[:7].copy())
     )
     env.step(3)

@@ -200,7 +200,7 @@ def gust_forces(seed: int) -> np.ndarray:
     env.reset(seed=seed, options={"start": (4, 4), "goal": (9, 9)})
     samples: list[np.ndarray] = []
     body = env.scene.drone_body
-    env._tick_hook = lambda e: samples.append(e.data.xfrc_applied[body, :2].copy())
+    env.on_tick = lambda e: samples.append(e.data.xfrc_applied[body, :2].copy())
     env.step(mdp.UP)
     return np.array(samples)
 
@@ -238,16 +238,42 @@ def test_bad_arguments_name_themselves(kwargs: dict, name: str) -> None:
         QuadNavEnv("open10", **kwargs)
 
 
-def test_tick_hook_runs_once_per_controller_tick(open_env: QuadNavEnv) -> None:
+def test_on_tick_runs_once_per_controller_tick(open_env: QuadNavEnv) -> None:
     open_env.reset(seed=0, options={"start": (4, 4), "goal": (9, 9)})
     times: list[float] = []
-    open_env._tick_hook = lambda env: times.append(env.data.time)
+    open_env.on_tick = lambda env: times.append(env.data.time)
     try:
         _, _, _, _, info = open_env.step(mdp.RIGHT)
     finally:
-        open_env._tick_hook = None
+        open_env.on_tick = None
     assert len(times) * 5 == info["physics_steps"]
     assert np.allclose(np.diff(times), 0.01)
+
+
+def test_recorded_trajectory_is_the_flight_tick_by_tick() -> None:
+    """Each step's trajectory starts where the last one ended and its rows are the positions
+    on_tick sees; without the flag no trajectory is recorded."""
+    seen: list[list[float]] = []
+    env = QuadNavEnv(
+        "open10",
+        wind=0.3,
+        record_trajectory=True,
+        on_tick=lambda e: seen.append([e.data.time, *e.data.qpos[:3]]),
+    )
+    _, info = env.reset(seed=2, options={"start": (4, 4), "goal": (9, 9)})
+    start = [0.0, *env.data.qpos[:3]]
+    rows = [start]
+    for action in (mdp.RIGHT, mdp.UP, mdp.DOWN):
+        _, _, _, _, info = env.step(action)
+        traj = info["trajectory"]
+        assert traj.shape == (info["physics_steps"] // 5 + 1, 4)
+        assert traj[0].tolist() == rows[-1]
+        rows.extend(traj[1:].tolist())
+    assert rows[1:] == seen
+    assert np.allclose(rows[-1][1:3], np.array(info["cell"]) + 0.5, atol=0.1)
+    plain = QuadNavEnv("open10")
+    plain.reset(seed=2)
+    assert "trajectory" not in plain.step(mdp.RIGHT)[4]
 
 
 def test_time_limit_truncates_like_the_grid() -> None:
@@ -274,5 +300,5 @@ def test_registered_id_and_public_surface() -> None:
     assert base.grid is base.task.grid and base.obs_mode == "paper"
     assert base.max_episode_steps == 4 * 10 * 10
     assert np.array_equal(base.obs_scale, GridNavEnv("open10").obs_scale)
-    assert base.model is not None and base.data is not None and base._tick_hook is None
+    assert base.model is not None and base.data is not None and base.on_tick is None
     env.close()

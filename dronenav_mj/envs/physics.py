@@ -26,8 +26,10 @@ The physics settings (`wind`, `gust`, `mass_jitter`, `sensor_noise`, the aerodyn
 airframe, rates, scale) are the fields of `sim.rules.PhysicsParams`; the disturbances are off by
 default and drawn from the env's seeded `np_random`. The controller, the settle test and the
 observation read the position estimate of `sim.estimate` (the true position when there is no
-noise). Set `env._tick_hook = f` to have f(env) called after every
-controller tick.
+noise). The flight is public: `record_trajectory=True` adds `info["trajectory"]`, a float array
+(ticks + 1, 4) of (sim_time, x, y, z), the drone's true position at every controller tick of the
+step from where it started to where it ended; `on_tick(env)`, when set (a constructor argument
+or attribute), is called after every controller tick (the hook for mid-flight frames).
 
 Movers (`mover:` lines) are mocap pillars of the static pillars' size that glide to their next
 cell over the first `sim.movers.MOVER_TIME` (0.9 s) of every action (see `sim.movers`); an
@@ -46,6 +48,7 @@ episode, the observation's z term comes from the measured height and `min_cleara
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -123,6 +126,8 @@ class QuadNavEnv(NavEnv):
         exclude_pairs: list[tuple[Cell, Cell]] | None = None,
         slip: float = 0.0,
         allow_wait: bool = False,
+        record_trajectory: bool = False,
+        on_tick: Callable[[QuadNavEnv], None] | None = None,
     ) -> None:
         self._check_render_mode(render_mode)
         self.params = p = PhysicsParams(
@@ -195,8 +200,11 @@ class QuadNavEnv(NavEnv):
         if self._layers is not None:
             self._pillars = rules.Boxes(voxel_boxes(self.grid, self.scene.config))
         self._bind_data()
-        self._tick_hook: Any = None
-        """Called as hook(env) once per controller tick inside an action (None: no call)."""
+        self.record_trajectory = bool(record_trajectory)
+        """Whether each step's info carries the per-tick `trajectory`."""
+        self.on_tick = on_tick
+        """Called as on_tick(env) after every controller tick of a step (None: no call)."""
+        self._trajectory = np.zeros((0, 4))
         self._renderer: Any = None
 
         self._broken = False
@@ -258,6 +266,8 @@ class QuadNavEnv(NavEnv):
         self._trail.append(after)
         info.update(self._flight_info(flight))
         info["TimeLimit.truncated"] = timeout
+        if self.record_trajectory:
+            info["trajectory"] = self._trajectory
         measured = rules.reported_position(
             flight, outcome, after, self.grid.obstacles, self._mover_geoms
         )
@@ -327,7 +337,8 @@ class QuadNavEnv(NavEnv):
         m, d = self.model, self.data
         step, command = mujoco.mj_step, self.controller.command
         qpos_list, qvel_list, ctrl, xfrc = self._qpos_list, self._qvel_list, d.ctrl, self._xfrc
-        hook, max_ticks, min_ticks = self._tick_hook, self.max_ticks, self._min_ticks
+        hook, max_ticks, min_ticks = self.on_tick, self.max_ticks, self._min_ticks
+        record = self.record_trajectory
         movers, mocap_pos, dt = self._movers, d.mocap_pos, self.control_dt
         substeps = self.substeps
         warn_before = sum(w.number for w in self._warnings)
@@ -348,6 +359,7 @@ class QuadNavEnv(NavEnv):
         xs: list[float] = []
         ys: list[float] = []
         zs: list[float] = []
+        ts: list[float] = []
         xs_append, ys_append, zs_append = xs.append, ys.append, zs.append
         settled = tilted = False
         other = None
@@ -359,6 +371,8 @@ class QuadNavEnv(NavEnv):
             xs_append(px)
             ys_append(py)
             zs_append(pz)
+            if record:
+                ts.append(d.time)
             if noise is None:
                 mx, my, mz = px, py, pz
             else:  # the position estimate (sim.estimate): odometry, then the noisy fix
@@ -423,6 +437,8 @@ class QuadNavEnv(NavEnv):
                 hook(self)
         self._gust_xy = (gx, gy)
         self._estimate = (mx, my, mz)
+        if record:
+            self._trajectory = np.array([ts, xs, ys, zs], dtype=np.float64).T
         unstable = (
             tilted
             or sum(w.number for w in self._warnings) > warn_before
@@ -476,4 +492,6 @@ class QuadNavEnv(NavEnv):
         )
         info.update(self._flight_info(rules.FROZEN))
         info["TimeLimit.truncated"] = False
+        if self.record_trajectory:
+            info["trajectory"] = np.zeros((0, 4))
         return self._last_obs.copy(), reward, False, True, info

@@ -67,16 +67,8 @@ def _strip(result: dict[str, Any], outcomes: bool = False) -> dict[str, Any]:
     if rollouts:
         out["first_path"] = rollouts[0]["cells"]
     if outcomes:
-        out["outcomes"] = [[_outcome(r), r["length"]] for r in rollouts]
+        out["outcomes"] = [[r["outcome"], r["length"]] for r in rollouts]
     return out
-
-
-def _outcome(rollout: dict[str, Any]) -> str:
-    """How an episode ended: success, collision, unstable or timeout."""
-    for key in ("success", "collision", "unstable", "timeout"):
-        if rollout[key]:
-            return key
-    return "open"
 
 
 def run_trial(trial_dict: dict[str, Any], out_dir: str) -> dict[str, Any]:

@@ -12,6 +12,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from dronenav_mj.train import metrics_row
+
 
 class EpisodeLog(gym.Wrapper):
     """Records one metrics row per finished episode (same columns as train.fit)."""
@@ -34,20 +36,19 @@ class EpisodeLog(gym.Wrapper):
         self._steps += 1
         self._off += bool(info.get("off_grid"))
         if terminated or truncated:
-            self.rows.append(
-                {
-                    "episode": len(self.rows) + 1,
-                    "env_steps": self._steps,
-                    "return": round(self._ret, 6),
-                    "length": self._len,
-                    "success": int(bool(info.get("is_success"))),
-                    "collision": int(bool(info.get("collision"))),
-                    "off_grid": self._off,
-                    "epsilon": self.epsilon,
-                    "loss": math.nan,
-                    "wall_s": round(time.perf_counter() - self._t0, 4),
-                }
+            row = metrics_row(
+                len(self.rows) + 1,
+                self._steps,
+                self._ret,
+                self._len,
+                info.get("is_success"),
+                info.get("collision"),
+                self._off,
+                {"epsilon": self.epsilon},
+                time.perf_counter() - self._t0,
+                extras=False,
             )
+            self.rows.append(row)
         return obs, reward, terminated, truncated, info
 
 
