@@ -139,8 +139,8 @@ class LaneEnvs:
             options: dict[str, Any] = {"reset_mask": mask}
             task = venv.task
             if task.start_goal == "random":
-                start = np.zeros((b, 2), dtype=np.int64)
-                goal = np.zeros((b, 2), dtype=np.int64)
+                start = np.zeros((b, task.grid.dims), dtype=np.int64)
+                goal = np.zeros((b, task.grid.dims), dtype=np.int64)
                 for lane, i in zip(members, local):
                     if int(lane) in retired:
                         s, g = task.grid.start, task.grid.goal

@@ -142,3 +142,29 @@ def test_train_eval_in_physics_video_and_plot_take_a_3d_map(tmp_path, capsys):
     assert gif.stat().st_size > 0
     assert main(["plot", str(run), "--out", str(tmp_path / "figs")]) == 0
     assert (tmp_path / "figs" / "physics_flight.png").is_file()
+
+
+@pytest.mark.parametrize("algo", ["qlearning", "dqn"])
+@pytest.mark.parametrize("start_goal", ["fixed", "random"])
+def test_lockstep_on_a_3d_map_gives_the_rows_of_a_run_alone(algo, start_goal):
+    """What reproduce's 3D section relies on: seed 3 beside {0, 5} trains as seed 3 alone."""
+    from test_lockstep import QUICK_DQN, _comparable, _rows_lockstep, _rows_single
+
+    from dronenav_mj.lockstep import lockstep_problem
+    from dronenav_mj.train import RunConfig
+
+    def cfg(seed: int) -> RunConfig:
+        agent = QUICK_DQN if algo == "dqn" else {}
+        return RunConfig(
+            algo=algo,
+            map="detour3d",
+            episodes=20,
+            seed=seed,
+            obs_mode="relative",
+            agent=agent,
+            start_goal=start_goal,
+        )
+
+    assert lockstep_problem(cfg(3)) is None
+    rows = _rows_lockstep([cfg(s) for s in (0, 3, 5)])
+    assert _comparable(rows[1]) == _comparable(_rows_single(cfg(3)))

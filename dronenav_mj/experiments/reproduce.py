@@ -96,6 +96,8 @@ THREE_D_TINY = replace(
     THREE_D, seeds=2, episodes=30, eval_every=10, max_steps=40, settings=THREE_D_SETTINGS[:1]
 )
 """A seconds-long 3D section (`--profile 3d-tiny`, the tests)."""
+THREE_D_QUICK = replace(THREE_D, seeds=3, episodes=500, eval_every=25)
+"""The 3D section at the quick profile's budget (`--profile 3d-quick`: 3 seeds, 500 episodes)."""
 MULTI = MultiSection()
 """The multi-drone section of `--profile multi` and `--full` (budgets in its defaults)."""
 MULTI_TINY = MultiSection(
@@ -198,7 +200,7 @@ PROFILES = {
             three_d=spec,
             **_SECTION_ONLY,  # type: ignore[arg-type]
         )
-        for name, spec in (("3d", THREE_D), ("3d-tiny", THREE_D_TINY))
+        for name, spec in (("3d", THREE_D), ("3d-quick", THREE_D_QUICK), ("3d-tiny", THREE_D_TINY))
     },
 }
 
