@@ -328,6 +328,7 @@ class QuadNavEnv(NavEnv):
         self._xfrc[0] = self._wind_xy[0] + self._gust_xy[0]
         self._xfrc[1] = self._wind_xy[1] + self._gust_xy[1]
         self.controller.reset()
+        self._integral = (0.0, 0.0, 0.0)
         mujoco.mj_forward(m, d)
 
     # ------------------------------------------------------------ one grid action
@@ -335,7 +336,7 @@ class QuadNavEnv(NavEnv):
     def _fly(self, tx: float, ty: float, tz: float, hold: bool) -> Flight:
         """Run the 100 Hz loop until settled (unless holding), a contact, a tilt or the time cap."""
         m, d = self.model, self.data
-        step, command = mujoco.mj_step, self.controller.command
+        step, law = mujoco.mj_step, self.controller.law
         qpos_list, qvel_list, ctrl, xfrc = self._qpos_list, self._qvel_list, d.ctrl, self._xfrc
         hook, max_ticks, min_ticks = self.on_tick, self.max_ticks, self._min_ticks
         record = self.record_trajectory
@@ -352,6 +353,7 @@ class QuadNavEnv(NavEnv):
         ground, rotor_r = self.ground_effect, self._rotor_radius
         aero = bool(drag_xy or drag_dz or ground)
         hx, hy, hz = self._estimate
+        ix, iy, iz = self._integral  # the controller's integrals, carried from action to action
         lvx = lvy = lvz = 0.0
         gx, gy = self._gust_xy
         wind_x, wind_y = self._wind_xy
@@ -401,7 +403,7 @@ class QuadNavEnv(NavEnv):
             )
             if (settled and not hold and tick >= min_ticks) or tick == max_ticks:
                 break
-            f0, f1, f2, f3 = command(mx, my, mz, q, v, tx, ty, tz)
+            f0, f1, f2, f3, ix, iy, iz = law(mx, my, mz, q, v, tx, ty, tz, ix, iy, iz)
             ctrl[0], ctrl[1], ctrl[2], ctrl[3] = f0, f1, f2, f3
             if movers is not None:
                 movers.move(mocap_pos, (tick + 1) * dt)
@@ -437,6 +439,7 @@ class QuadNavEnv(NavEnv):
                 hook(self)
         self._gust_xy = (gx, gy)
         self._estimate = (mx, my, mz)
+        self._integral = (ix, iy, iz)
         if record:
             self._trajectory = np.array([ts, xs, ys, zs], dtype=np.float64).T
         unstable = (
