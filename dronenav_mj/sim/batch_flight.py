@@ -119,7 +119,7 @@ class BatchFlight:
         work = {
             "orig": np.arange(n0),
             "target": target.copy(),
-            "hold": hold.copy(),
+            "free": ~hold,  # a copy that does not hold its cell may end its action settled
             "integral": states.integral[copies],
             "wind": states.wind[copies],
             "gust": states.gust[copies],
@@ -174,28 +174,30 @@ class BatchFlight:
                 work["path"][:n, tick] = q[:, :3]
                 hits = fresh if tick == 0 else pool.contacts_of(n)
                 # squared norms summed left to right, as QuadNavEnv's `ex * ex + ey * ey + ...`
-                qx, qy = q[:, 4], q[:, 5]
-                tilted = qx * qx
-                tilted += qy * qy
+                sq = q[:, 4:6] * q[:, 4:6]  # qx², qy²
+                tilted = sq[:, 0] + sq[:, 1]
                 tilted = tilted > tilt_limit
                 e = work["target"][:n] - m
                 e *= e
                 e2 = e[:, 0] + e[:, 1]
                 e2 += e[:, 2]
-                v2 = v[:, 0] * v[:, 0]
-                v2 += v[:, 1] * v[:, 1]
-                v2 += v[:, 2] * v[:, 2]
+                sq = v[:, :3] * v[:, :3]
+                v2 = sq[:, 0] + sq[:, 1]
+                v2 += sq[:, 2]
                 settled = (e2 < settle_p2) & (v2 < settle_v2)
-                done = tilted | broken[:n] | (settled & ~work["hold"][:n] & (tick >= min_ticks))
-                touched = np.zeros(n, dtype=bool)
+                done = tilted | broken[:n]
+                if tick >= min_ticks:
+                    done |= settled & work["free"][:n]
+                touched = None
                 if hits:  # a contact ends the action before the tilt test, as in QuadNavEnv
+                    touched = np.zeros(n, dtype=bool)
                     touched[list(hits)] = True
                     tilted &= ~touched
                     done |= touched
                 if tick == t_max:
                     done[:] = True
                 if done.any():
-                    settled &= ~(touched | tilted)
+                    settled &= ~(tilted if touched is None else touched | tilted)
                     unstable = tilted | broken[:n]
                     self._finish(states, done, tick, q, v, m, settled, unstable, hits, work, out)
                     n = int(n - done.sum())
