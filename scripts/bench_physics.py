@@ -5,7 +5,7 @@ Raw physics is `mj_step` in large batches (no Python between steps) on the compi
 scene, the drone hovering on constant controls. The env flies the A* path of paper10 again and
 again (resets included). Both are measured in alternating slices, by default on this process's
 CPU time (`--clock cpu`) so that other load on a shared machine does not skew the figures;
-`--clock wall` measures wall time. `env_vs_raw_cost` = raw steps/s ÷ env steps/s (goal: ≤ 1.5).
+`--clock wall` measures wall time. `env_vs_raw_cost` = raw steps/s ÷ env steps/s (goal: ≤ 1.2).
 """
 
 from __future__ import annotations
@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> dict[str, float | str]:
     )
     print(f"  {'raw mj_step steps/s':28s} {raw_rate:12,.0f}")
     print(f"  {'env physics steps/s':28s} {env_rate:12,.0f}")
-    print(f"  {'env cost / raw cost':28s} {result['env_vs_raw_cost']:12.3f}   (goal <= 1.5)")
+    print(f"  {'env cost / raw cost':28s} {result['env_vs_raw_cost']:12.3f}   (goal <= 1.2)")
     print(f"  {'simulated s per ' + args.clock + ' s':28s} {result['realtime_factor']:12.1f}")
     print(f"  {'grid actions/s':28s} {result['grid_actions_per_s']:12.1f}")
     if args.json is not None:

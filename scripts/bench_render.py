@@ -4,7 +4,8 @@
     .venv/bin/python scripts/bench_render.py [--frames 60] [--json FILE] [--flight-png docs/flight.png]
 
 1. Frames per second of `MujocoFrames` at 640×480 on paper10 for the overview and chase cameras,
-   with shadows and reflections off (the default) and on, and with multisampling off.
+   with shadows and reflections off (the default) and on, and with 4× multisampling (the
+   default has none).
 2. The cost of a video: wall time of `make_video` recording the A* flight of paper10 (MP4,
    overview, 640×480, 30 fps) against the wall time of flying it without rendering.
 3. A still frame of that flight, mid-flight, from the overview camera with the trail flown so
@@ -127,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     variants = {
         "default (no shadows, no reflections)": {},
         "shadows + reflections": {"shadows": True, "reflections": True},
-        "default, multisampling off": {"samples": 0},
+        "default + 4x multisampling": {"samples": 4},
     }
     rates: dict[str, dict[str, float]] = {}
     for camera in ("overview", "chase"):
