@@ -120,6 +120,10 @@ def print_vector_grid(result: dict) -> None:
     print(f"goal >= 10 M env steps/s at B={big}: {goal}")
 
 
+LANES: dict[int, int] = {}
+"""Threads (lanes) QuadNavVectorEnv(B) chose by default, by B."""
+
+
 def batched_physics_rate(
     num_envs: int, seconds: float, map: str = PHYSICS_MAP, threads: int | None = None
 ) -> tuple:
@@ -127,6 +131,8 @@ def batched_physics_rate(
     from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
 
     env = QuadNavVectorEnv(num_envs, map, threads=threads)
+    if threads is None:
+        LANES[num_envs] = env.threads
     env.reset(seed=0)
     rng = np.random.default_rng(0)
 
@@ -195,6 +201,7 @@ def bench_batched_physics(seconds: float = 1.0, sizes: tuple[int, ...] = PHYSICS
         "batched_physics_threads": len(os.sched_getaffinity(0))
         if hasattr(os, "sched_getaffinity")
         else 1,
+        "batched_physics_lanes": {str(b): LANES[b] for b in sizes},
         "batched_physics_1thread_vs_single": {b: rate / single for b, rate in one.items()},
         "physics_map": PHYSICS_MAP,
         "batched_physics_B": list(sizes),
@@ -235,7 +242,8 @@ def print_batched_physics(result: dict) -> None:
         )
     threads = result["batched_physics_threads"]
     walls = ", ".join(f"B={b}: {r:.2f}x" for b, r in result["batched_physics_vs_single"].items())
-    print(f"batched physics vs single env, wall clock, {threads} threads: {walls}")
+    lanes = ", ".join(f"B={b}: {n}" for b, n in result["batched_physics_lanes"].items())
+    print(f"batched physics vs single env, wall clock, {threads} CPUs ({lanes} threads): {walls}")
     for b, rate in result["raw_mj_step_per_s"].items():
         cpu = result["raw_mj_step_cpu_per_s"][b]
         print(

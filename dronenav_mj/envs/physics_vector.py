@@ -12,7 +12,8 @@ in the last bits (about 1e-15, from the contact solver), and no output of that s
 **Stepping and failure** are `sim.batch_flight`'s: a vector step gives every copy its grid
 action at once and flies them together, one array pass of the controller per tick for all flying
 copies and one `mj_step` per batch model that holds one (`sim.batch_slots`), the copies split
-over `threads` lanes of their own models and thread (`sim.batch_flight.Lanes`); it returns when
+over `threads` lanes of their own models and thread (`sim.batch_flight.Lanes`; by default one per
+CPU with at least `MIN_LANE_COPIES` copies each); it returns when
 every copy's action has ended. Between steps a copy's state lives in
 arrays of this env and is loaded into a slot for each flight, so nothing a neighbour does
 reaches it; `collision_with` is the single env's geom name.
@@ -76,6 +77,11 @@ from dronenav_mj.sim.scene import cell_centre, flight_altitude, voxel_boxes
 DEFAULT_WORLDS_PER_MODEL = 8
 """mj_step's cost per drone grows with the worlds in a model (site transmissions are O(nu·nv)),
 so copies are spread over several models of at most this many worlds (fastest at 4–8)."""
+MIN_LANE_COPIES = 16
+"""By default a second thread (lane) takes over only from this many copies a lane: each lane
+pays the tick's fixed array costs itself, which below this outweigh half of the physics steps
+(at 6db366d, which split each tick's mj_step over two threads, B = 8 ran 0.58× a single env on
+two threads and 0.86× on one, idle)."""
 
 STEP_KEYS: dict[str, Any] = {
     "is_success": np.bool_,
@@ -171,8 +177,9 @@ class QuadNavVectorEnv(NavVectorEnv):
         )
         b = self.num_envs
 
-        if threads is None:
-            threads = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+        if threads is None:  # a lane per CPU, but no lane with fewer than MIN_LANE_COPIES copies
+            cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+            threads = max(1, min(cpus, b // MIN_LANE_COPIES))
         if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
             raise ValueError(f"threads must be a positive integer, got {threads!r}")
         # the copies are spread evenly over the fewest models of at most worlds_per_model worlds,
