@@ -373,7 +373,7 @@ def build_parser() -> argparse.ArgumentParser:
         "only the stochastic, non-stationary section, which --full includes; multi: only the "
         f"multi-drone section, which --full includes: {_profile_text('multi')}; multi-tiny: "
         "its smoke test; 3d: only the 3D section (Q-learning vs DQN on two 3D maps, ten seeds), "
-        "which --full includes; 3d-quick: the same with 3 seeds and 500 episodes; 3d-tiny: its "
+        "which --full includes; 3d-quick: the same with 3 seeds; 3d-tiny: its "
         "smoke test)",
     )
     from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE

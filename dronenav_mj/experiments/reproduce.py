@@ -78,8 +78,8 @@ THREE_D_SETTINGS = (Setting("detour3d", "detour3d"), Setting("random3d", "random
 """detour3d (8×8×4, A* 15 over a wall, Manhattan 7) and a random 12×12×6 map (seed 0)."""
 THREE_D = StochasticSpec(
     seeds=10,
-    episodes=1000,
-    eval_every=50,
+    episodes=500,
+    eval_every=25,
     eval_episodes=1,
     physics_episodes=1,
     max_steps=200,
@@ -96,7 +96,7 @@ THREE_D_TINY = replace(
     THREE_D, seeds=2, episodes=30, eval_every=10, max_steps=40, settings=THREE_D_SETTINGS[:1]
 )
 """A seconds-long 3D section (`--profile 3d-tiny`, the tests)."""
-THREE_D_QUICK = replace(THREE_D, seeds=3, episodes=500, eval_every=25)
+THREE_D_QUICK = replace(THREE_D, seeds=3)
 """The 3D section at the quick profile's budget (`--profile 3d-quick`: 3 seeds, 500 episodes)."""
 MULTI = MultiSection()
 """The multi-drone section of `--profile multi` and `--full` (budgets in its defaults)."""
