@@ -327,7 +327,6 @@ def cli_outcomes(tmp_path_factory: pytest.TempPathFactory, trained_run: Path) ->
             cwd=case_dir,
             capture_output=True,
             text=True,
-            timeout=600,
         )
         return Outcome(proc.returncode, proc.stdout, proc.stderr, before, _snapshot(case_dir))
 

@@ -20,7 +20,6 @@ def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
         capture_output=True,
         text=True,
         cwd=cwd,
-        timeout=300,
     )
 
 

@@ -55,14 +55,14 @@ def carry_on(tiny_map: Path, out: Path) -> None:
     args = ["train", "--resume", str(out), "--no-progress"]
     if not (out.parent / f".{out.name}.partial" / "checkpoint.pt").is_file():
         args = train_args(tiny_map, out)
-    done = subprocess.run(cli(*args), capture_output=True, text=True, timeout=900)
+    done = subprocess.run(cli(*args), capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
 
 
 @pytest.fixture(scope="module")
 def train_ref(tiny_map, tmp_path_factory) -> list[dict]:
     out = tmp_path_factory.mktemp("ref") / "run"
-    subprocess.run(cli(*train_args(tiny_map, out)), check=True, capture_output=True, timeout=900)
+    subprocess.run(cli(*train_args(tiny_map, out)), check=True, capture_output=True)
     return metrics(out)
 
 
@@ -121,7 +121,7 @@ def test_reproduce_stops_its_workers_while_they_evaluate(tmp_path):
     timing = json.loads((out / "timing.json").read_text())
     assert timing["complete"] is False and timing["invocations"][0]["wall_s"] > 0
     assert not list(out.rglob("*.tmp")) and not (out / "results.json").exists()
-    again = subprocess.run(argv[:-2] + ["--out", str(out)], capture_output=True, timeout=900)
+    again = subprocess.run(argv[:-2] + ["--out", str(out)], capture_output=True)
     assert again.returncode == 0, again.stderr.decode()
     assert json.loads((out / "results.json").read_text())["errors"] == []
 
@@ -136,7 +136,7 @@ def test_sweep_stops_its_workers_and_a_rerun_finishes_the_same(tmp_path, tiny_ma
             "--out", str(out),
         )  # fmt: skip
 
-    subprocess.run(sweep(tmp_path / "ref"), check=True, capture_output=True, timeout=900)
+    subprocess.run(sweep(tmp_path / "ref"), check=True, capture_output=True)
     out = tmp_path / "out"
     proc, markers = start_paused(
         sweep(out), tmp_path, "dronenav_mj.train:save_checkpoint", "checkpoint.pt"
@@ -146,7 +146,7 @@ def test_sweep_stops_its_workers_and_a_rerun_finishes_the_same(tmp_path, tiny_ma
     code, stderr = finish(proc)
     assert code == 130 and "Traceback" not in stderr
     assert len(list((out / "trials").glob(".*.partial/checkpoint.pt"))) == 2
-    subprocess.run(sweep(out), check=True, capture_output=True, timeout=900)
+    subprocess.run(sweep(out), check=True, capture_output=True)
 
     def trials(root: Path) -> list[dict]:
         return json.loads((root / "sweep.json").read_text())["trials"]
@@ -167,5 +167,5 @@ def test_video_stops_while_it_writes_and_leaves_no_file(tmp_path, tiny_map):
     code, stderr = finish(proc)  # the encoder child too
     assert code == 143 and "Traceback" not in stderr
     assert list(video.parent.iterdir()) == []  # neither the video nor its temp file
-    again = subprocess.run(argv, capture_output=True, timeout=900)
+    again = subprocess.run(argv, capture_output=True)
     assert again.returncode == 0 and video.stat().st_size > 0

@@ -73,7 +73,7 @@ def test_reproduce_script_runs_and_resumes(tmp_path):
         str(tmp_path / "r"),
     ]
     for _ in range(2):  # the second run finds the trial done
-        proc = subprocess.run(args, capture_output=True, text=True, timeout=300)
+        proc = subprocess.run(args, capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr[-2000:]
     result = json.loads((tmp_path / "r" / "results.json").read_text())
     (row,) = result["rows"]

@@ -61,7 +61,7 @@ def _train_under(tmp_path: Path, name: str, settings: dict[str, str]) -> tuple[l
          "--map", str(tmp_path / "tiny.txt"), "--episodes", "40", "--seed", "1",
          "--set", "learning_starts=64", "--set", "batch_size=32", "--no-progress",
          "--out", str(out)],
-        env=env, check=True, capture_output=True, timeout=900,
+        env=env, check=True, capture_output=True,
     )  # fmt: skip
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     metrics = [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]

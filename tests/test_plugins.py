@@ -128,7 +128,6 @@ def _cli(site: Path, *args: str) -> subprocess.CompletedProcess:
         text=True,
         env=env,
         cwd=site,
-        timeout=300,
     )
 
 

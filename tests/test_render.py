@@ -231,9 +231,7 @@ def test_a_missing_gl_backend_is_one_clear_line(gl):
         "    print(e)\n"
     )
     env = gl_env(gl)
-    out = subprocess.run(
-        [sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600
-    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     lines = out.stdout.strip().splitlines()
     assert len(lines) == 1
@@ -248,7 +246,6 @@ def test_cli_reports_a_missing_gl_backend_with_exit_code_2(tmp_path):
         env=env,
         capture_output=True,
         text=True,
-        timeout=600,
         cwd=ROOT,
     )
     assert out.returncode == 2

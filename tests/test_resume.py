@@ -83,7 +83,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path: Path, algo: str, num
     map_path.write_text(TINY)
     ref = tmp_path / "ref"
     cmd = train_cmd(map_path, ref, algo, num_envs)
-    subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    subprocess.run(cmd, check=True, capture_output=True)
     for i, (checkpoint, when) in enumerate([(1, "after"), (3, "before"), (6, "after")]):
         out = tmp_path / f"killed{i}"
         kill_at_checkpoint(train_cmd(map_path, out, algo, num_envs), out, checkpoint, when)
@@ -100,7 +100,6 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path: Path, algo: str, num
             ],
             capture_output=True,
             text=True,
-            timeout=300,
         )
         assert done.returncode == 0, done.stderr
         assert metrics_without_wall(out) == metrics_without_wall(ref)

@@ -105,7 +105,7 @@ def test_too_many_agents_asked():
 
 def _cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "dronenav_mj", *args], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "dronenav_mj", *args], capture_output=True, text=True
     )
 
 

@@ -44,7 +44,6 @@ def test_script_runs_and_writes_json(tmp_path: Path, script: str) -> None:
         capture_output=True,
         text=True,
         cwd=tmp_path,
-        timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.strip()

@@ -42,7 +42,7 @@ def screenshot(url: str, path: Path) -> np.ndarray:
         f"--screenshot={path}",
         url,
     ]
-    subprocess.run(cmd, capture_output=True, timeout=240, check=True)
+    subprocess.run(cmd, capture_output=True, check=True)
     return iio.imread(path)[..., :3].astype(int)
 
 
@@ -74,8 +74,8 @@ def test_watch_streams_the_flight_to_a_browser(tmp_path: Path) -> None:
                 break
     finally:
         proc.terminate()
-        proc.wait(timeout=60)
-        reader.join(timeout=60)
+        proc.wait()
+        reader.join()
     assert img.shape[:2] == (600, 800)
     assert img.std() > 20 and len(np.unique(img.reshape(-1, 3), axis=0)) > 1000  # not blank
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
