@@ -557,19 +557,27 @@ def run_config_from_args(args: argparse.Namespace) -> Any:
     values.update({k: v for k, v in flag_map.items() if v is not None})
     cfg = _apply(cfg, values)
     agent, reward, env = split_overrides(args.overrides, cfg.world)
-    cfg.agent = {**cfg.agent, **agent}
-    cfg.reward = {**cfg.reward, **reward}
-    cfg.env = {**cfg.env, **env}
+    cfg = _apply(
+        cfg,
+        {
+            "agent": {**cfg.agent, **agent},
+            "reward": {**cfg.reward, **reward},
+            "env": {**cfg.env, **env},
+        },
+    )
     _check_run_config(cfg)
     return cfg
 
 
 def _apply(cfg: Any, values: dict[str, Any]) -> Any:
-    for key, value in values.items():
-        if key in ("start", "goal") and value is not None:
-            value = tuple(value)
-        setattr(cfg, key, value)
-    return cfg
+    """The run config with `values` in place of its fields (start and goal as tuples)."""
+    import dataclasses
+
+    changed = {
+        key: tuple(value) if key in ("start", "goal") and value is not None else value
+        for key, value in values.items()
+    }
+    return dataclasses.replace(cfg, **changed)
 
 
 def _check_run_config(cfg: Any) -> None:
@@ -664,8 +672,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     agent = load_agent(args.run_dir / "agent.pt")
     _, reward, env_kw = split_overrides(args.overrides, world)
     if reward:
-        cfg.reward = {**cfg.reward, **reward}
-    cfg.env = {**cfg.env, **env_kw}
+        cfg = _apply(cfg, {"reward": {**cfg.reward, **reward}})
+    cfg = _apply(cfg, {"env": {**cfg.env, **env_kw}})
     overrides: dict[str, Any] = {}
     if args.map is not None:
         overrides.update(map=args.map, start=args.start, goal=args.goal)

@@ -7,6 +7,7 @@ world each action is drawn as a fixed number of frames with the drone interpolat
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import queue
@@ -460,7 +461,7 @@ def _resolve(
             overrides.update(map=map_spec, start=start, goal=goal)
         elif start is not None or goal is not None:
             overrides.update(start=start or cfg.start, goal=goal or cfg.goal)
-        cfg.env = {**cfg.env, **env_kwargs}
+        cfg = dataclasses.replace(cfg, env={**cfg.env, **env_kwargs})
         env = env_from_config(cfg, world=world, **overrides)
         if env.observation_space.shape[0] != agent.spec.obs_dim:
             env.close()

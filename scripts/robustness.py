@@ -17,6 +17,7 @@ oracle, and each trained run's figures under the condition's "runs" key by run n
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import time
@@ -50,7 +51,7 @@ def run_condition(
         policy = astar_policy(env)
     else:
         cfg = load_run_config(run)
-        cfg.env = {**cfg.env, **settings}
+        cfg = dataclasses.replace(cfg, env={**cfg.env, **settings})
         env = env_from_config(cfg, world="physics", start_goal="fixed")
         policy = agent_policy(load_agent(run / "agent.pt"))
     try:

@@ -57,3 +57,14 @@ def test_every_scene_takes_its_look_from_world_xml() -> None:
         for name in ("floor", "pillar", "goal"):
             assert (model.material(name).rgba == look.material(name).rgba).all()
     assert list(built.material("floor").texrepeat) == [2.0, 2.0]  # one square per 0.5 m cell
+
+
+def test_run_config_is_frozen_and_changed_by_replace() -> None:
+    from dronenav_mj.config import RunConfig
+
+    cfg = RunConfig(world="physics", env={"wind": 0.5})
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.episodes = 1  # type: ignore[misc]
+    other = dataclasses.replace(cfg, episodes=3)
+    assert other.episodes == 3 and cfg.episodes == 2000
+    assert RunConfig.from_dict(other.to_dict()) == other

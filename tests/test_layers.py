@@ -28,6 +28,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("dronenav_mj.envs",),
     ("dronenav_mj.agents",),
     (
+        "dronenav_mj.config",
         "dronenav_mj.train",
         "dronenav_mj.lockstep",
         "dronenav_mj.multi_train",
@@ -43,7 +44,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 io (atomic files, checkpoints), stats (estimators), numerics (kernel pinning, the machine
 record), runlog (live metrics and TensorBoard files) and docstrings (config field docs) need
 nothing of the package, so they sit at the bottom; mapf (multi-agent plans) and scenarios (.scen files) work on maps alone; render
-draws frames from maps and MuJoCo models, beside sim, so the envs can render; lockstep and
+draws frames from maps and MuJoCo models, beside sim, so the envs can render; config (the run
+config and `--set` routing) sits beside train, which re-exports it; lockstep and
 multi_train are training loops (multi_run a multi-drone run directory), multi_rollout an episode loop, multi_video and watch (the
 browser viewer) show flights.
 

@@ -42,8 +42,13 @@ def expected_sarsa():
 
 
 def test_registered_agent_learns_and_round_trips(tmp_path: Path, expected_sarsa) -> None:
-    cfg = RunConfig(algo="expected-sarsa", map="paper10", episodes=500, seed=0)
-    cfg.agent = {"epsilon_decay_episodes": "250"}
+    cfg = RunConfig(
+        algo="expected-sarsa",
+        map="paper10",
+        episodes=500,
+        seed=0,
+        agent={"epsilon_decay_episodes": "250"},
+    )
     train_run(cfg, tmp_path / "run", progress=False)
     agent = load_agent(tmp_path / "run" / "agent.pt")
     assert isinstance(agent, expected_sarsa.ExpectedSarsaAgent)

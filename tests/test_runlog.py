@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -55,8 +56,7 @@ def test_metrics_csv_grows_during_the_run(tmp_path: Path) -> None:
 def test_tensorboard_scalars_use_cleanrl_tags(tmp_path: Path) -> None:
     pytest.importorskip("tensorboard")
     out = tmp_path / "run"
-    cfg = _cfg(tmp_path, "dqn", 12)
-    cfg.agent = {"learning_starts": "20", "batch_size": "8"}
+    cfg = replace(_cfg(tmp_path, "dqn", 12), agent={"learning_starts": "20", "batch_size": "8"})
     train_run(cfg, out, progress=False, checkpoint_every=5)
     assert len(list(out.glob("events.out.tfevents.*"))) == 1
     scalars = _scalars(out)

@@ -86,10 +86,18 @@ class _Stop(Exception):
 def test_vector_run_resumes_bit_identically(tmp_path, world):
     from dronenav_mj.train import RunConfig, partial_dir, train_run
 
-    cfg = RunConfig(algo="qlearning", world=world, map="physics5", episodes=24, seed=2, num_envs=3)
-    cfg.agent = {"epsilon_decay_episodes": "12"}
-    if world == "physics":
-        cfg.env = {"wind": 0.3, "gust": 0.2, "sensor_noise": 0.01}  # every RNG stream in use
+    # with wind, gusts and sensor noise every RNG stream of the physics world is in use
+    env = {"wind": 0.3, "gust": 0.2, "sensor_noise": 0.01} if world == "physics" else {}
+    cfg = RunConfig(
+        algo="qlearning",
+        world=world,
+        map="physics5",
+        episodes=24,
+        seed=2,
+        num_envs=3,
+        agent={"epsilon_decay_episodes": "12"},
+        env=env,
+    )
     train_run(cfg, tmp_path / "ref", progress=False, checkpoint_every=5)
 
     def stop(row, agent):

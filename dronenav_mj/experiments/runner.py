@@ -11,7 +11,7 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -340,12 +340,7 @@ def _evaluate(cfg: Any, spec: EvalSpec, policy_factory: Callable) -> dict[str, A
     overrides: dict[str, Any] = {"start_goal": "fixed"}
     if spec.map is not None:
         overrides.update(map=spec.map, start=None, goal=None)
-    saved_env = cfg.env
-    cfg.env = {**cfg.env, **spec.env}
-    try:
-        env = env_from_config(cfg, world=spec.world, **overrides)
-    finally:
-        cfg.env = saved_env
+    env = env_from_config(replace(cfg, env={**cfg.env, **spec.env}), world=spec.world, **overrides)
     pairs = [(tuple(s), tuple(g)) for s, g in spec.pairs] if spec.pairs else None
     episodes = max(spec.episodes, len(pairs) if pairs else 1)
     try:
