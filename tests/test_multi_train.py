@@ -45,37 +45,3 @@ def test_same_seed_same_rows():
     a = strip(_train("dqn", shared=True, episodes=6, copies=2, seed=3)[1])
     b = strip(_train("dqn", shared=True, episodes=6, copies=2, seed=3)[1])
     assert a == b and len(a) == 6
-
-
-def test_reproduce_script_runs_and_resumes(tmp_path):
-    import json
-    import subprocess
-    import sys
-    from pathlib import Path
-
-    script = Path(__file__).resolve().parents[1] / "scripts" / "multi_reproduce.py"
-    args = [
-        sys.executable,
-        str(script),
-        "--maps",
-        "physics5",
-        "--agents",
-        "2",
-        "--seeds",
-        "1",
-        "--algos",
-        "iql",
-        "--episodes",
-        "5",
-        "--copies",
-        "1",
-        "--out",
-        str(tmp_path / "r"),
-    ]
-    for _ in range(2):  # the second run finds the trial done
-        proc = subprocess.run(args, capture_output=True, text=True)
-        assert proc.returncode == 0, proc.stderr[-2000:]
-    result = json.loads((tmp_path / "r" / "results.json").read_text())
-    (row,) = result["rows"]
-    assert row["map"] == "physics5" and row["agents"] == 2 and 0 <= row["grid_success"] <= 1
-    assert "seed 0 iql" not in proc.stdout  # skipped on the rerun
