@@ -130,21 +130,7 @@ class QuadNavEnv(NavEnv):
         on_tick: Callable[[QuadNavEnv], None] | None = None,
     ) -> None:
         self._check_render_mode(render_mode)
-        self.params = p = PhysicsParams(
-            wind,
-            gust,
-            mass_jitter,
-            sensor_noise,
-            max_action_time,
-            cell_size,
-            altitude,
-            airframe,
-            physics_hz,
-            control_hz,
-            drag_xy,
-            drag_z,
-            ground_effect,
-        )
+        self.params = p = PhysicsParams.of(locals())
         for name in DISTURBANCES:
             setattr(self, name, getattr(p, name))
         check_gains(gains)

@@ -143,21 +143,7 @@ class QuadNavVectorEnv(NavVectorEnv):
         self._check_count("num_envs", num_envs)
         self._check_count("worlds_per_model", worlds_per_model, MAX_WORLDS)
         self._init_mode(render_mode, autoreset_mode)
-        self.params = p = PhysicsParams(
-            wind,
-            gust,
-            mass_jitter,
-            sensor_noise,
-            max_action_time,
-            cell_size,
-            altitude,
-            airframe,
-            physics_hz,
-            control_hz,
-            drag_xy,
-            drag_z,
-            ground_effect,
-        )
+        self.params = p = PhysicsParams.of(locals())
         for name in DISTURBANCES:
             setattr(self, name, getattr(p, name))
         check_gains(gains)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Collection
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -89,6 +89,11 @@ class PhysicsParams:
             object.__setattr__(self, name, check_scalar(name, getattr(self, name)))
         if not isinstance(self.ground_effect, bool):
             raise ValueError(f"ground_effect must be true or false, got {self.ground_effect!r}")
+
+    @classmethod
+    def of(cls, arguments: dict[str, Any]) -> PhysicsParams:
+        """The params an env constructor was given: its `locals()` named like these fields."""
+        return cls(**{f.name: arguments[f.name] for f in fields(cls)})
 
     def scene_config(self) -> tuple[SceneConfig, int]:
         """The scene config (the airframe's scale where unset) and physics steps per tick."""
