@@ -253,6 +253,8 @@ def write_report(
         from dronenav_mj.experiments.stochastic import report_lines
 
         lines += report_lines(out, payload, "three_d")
+        if video:
+            lines += _section_video(out, payload, "three_d")
     if payload.get("multi") is not None:
         from dronenav_mj.experiments import multi
 
@@ -409,34 +411,58 @@ def _figures_and_video(out: Path, payload: dict[str, Any], video: bool) -> list[
     if video:
         best = _best_dqn(payload)
         if best is not None:
-            try:
-                from dronenav_mj.video import make_video
-
-                target = out / "dqn_paper10_physics.mp4"
-                if not target.exists():
-                    make_video(
-                        out=target,
-                        run_dir=runs / best,
-                        policy=None,
-                        world="physics",
-                        map_spec=None,
-                        start=None,
-                        goal=None,
-                        camera="overview",
-                        size=(640, 480),
-                        episodes=1,
-                        seed=0,
-                        fps=30,
-                        progress=False,
-                    )
-                lines += [
-                    "",
-                    f"Video of the best DQN policy (`{best}`) flying paper10 in physics: "
-                    f"[dqn_paper10_physics.mp4](dqn_paper10_physics.mp4)",
-                ]
-            except Exception as exc:
-                lines.append(f"(video could not be recorded: {type(exc).__name__}: {exc})")
+            lines += _policy_video(out, best, "paper10", "dqn_paper10_physics.mp4")
     return lines
+
+
+def _section_video(out: Path, payload: dict[str, Any], key: str) -> list[str]:
+    """A physics video of the section's best DQN run on its first setting (`KEY_dqn_physics.mp4`)."""
+    setting = payload["profile"][key]["settings"][0]["name"]
+    best, score = None, -np.inf
+    for t in payload["trials"]:
+        tags = t.get("tags", {})
+        if "error" in t or (tags.get("group"), tags.get("setting"), tags.get("algo")) != (
+            key,
+            setting,
+            "dqn",
+        ):
+            continue
+        grid = t["evals"].get("grid", {})
+        value = grid.get("success_rate", 0.0) - 0.01 * (grid.get("path_ratio") or FAILED_PATH_RATIO)
+        if value > score:
+            best, score = t["name"], value
+    if best is None:
+        return []
+    return _policy_video(out, best, setting, f"{key}_dqn_physics.mp4")
+
+
+def _policy_video(out: Path, run: str, map_name: str, name: str) -> list[str]:
+    """Record OUT/NAME, run's greedy policy flown once in physics, and the report's line for it."""
+    try:
+        from dronenav_mj.video import make_video
+
+        if not (out / name).exists():
+            make_video(
+                out=out / name,
+                run_dir=out / "runs" / run,
+                policy=None,
+                world="physics",
+                map_spec=None,
+                start=None,
+                goal=None,
+                camera="overview",
+                size=(640, 480),
+                episodes=1,
+                seed=0,
+                fps=30,
+                progress=False,
+            )
+    except Exception as exc:  # a video is an extra: the numbers above stand without it
+        return [f"(video could not be recorded: {type(exc).__name__}: {exc})"]
+    return [
+        "",
+        f"Video of the best DQN policy (`{run}`) flying {map_name} in physics: [{name}]({name})",
+    ]
 
 
 def _rliable_lines(out: Path, payload: dict[str, Any]) -> list[str]:
