@@ -12,25 +12,20 @@ ALLOWED = {("test_interrupt.py", "finish")}
 
 def clock_waits(source: str, name: str) -> list[str]:
     """`file:line` of every call in `source` given a `timeout=` keyword outside ALLOWED."""
-    found = []
-    for func in ast.walk(ast.parse(source)):
-        if not isinstance(func, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Module)):
-            continue
-        if (name, getattr(func, "name", "")) in ALLOWED:
-            continue
-        for node in ast.walk(func):
-            if isinstance(node, ast.Call) and any(k.arg == "timeout" for k in node.keywords):
-                found.append(f"{name}:{node.lineno}")
-    return sorted(set(found) - allowed_lines(source, name))
-
-
-def allowed_lines(source: str, name: str) -> set[str]:
-    """The `file:line` of timeouts inside the ALLOWED functions (a module walk also sees them)."""
-    lines = set()
-    for func in ast.walk(ast.parse(source)):
-        if isinstance(func, ast.FunctionDef) and (name, func.name) in ALLOWED:
-            lines |= {f"{name}:{n.lineno}" for n in ast.walk(func) if isinstance(n, ast.Call)}
-    return lines
+    tree = ast.parse(source)
+    allowed = {
+        id(call)
+        for func in ast.walk(tree)
+        if isinstance(func, ast.FunctionDef) and (name, func.name) in ALLOWED
+        for call in ast.walk(func)
+    }
+    return sorted(
+        f"{name}:{node.lineno}"
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Call)
+        and id(node) not in allowed
+        and any(k.arg == "timeout" for k in node.keywords)
+    )
 
 
 def test_no_test_waits_for_a_guessed_duration() -> None:
