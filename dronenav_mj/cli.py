@@ -106,7 +106,17 @@ class _Parser(argparse.ArgumentParser):
         return super().format_help()
 
 
-RUN_FLAGS = {"algo", "world", "map", "episodes", "seed", "obs", "start_goal", "num_envs"}
+RUN_FLAGS = {
+    "algo",
+    "world",
+    "map",
+    "episodes",
+    "seed",
+    "obs",
+    "start_goal",
+    "num_envs",
+    "max_env_steps",
+}
 """train flags whose default comes from RunConfig (or the --config file)."""
 
 
@@ -193,6 +203,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--map", default=None, help="built-in name, random:N:DENSITY:SEED or a file")
     p.add_argument("--episodes", type=_positive_int, default=None, help="training episodes")
     p.add_argument("--seed", type=_seed, default=None, help="seed of agent and env")
+    p.add_argument(
+        "--max-env-steps",
+        type=_seed,
+        default=None,
+        metavar="STEPS",
+        help="env-step budget: stop after this many env steps (0: none)",
+    )
     p.add_argument(
         "--seeds",
         default=None,
@@ -515,6 +532,7 @@ TOML_TOP_KEYS = {
     "start",
     "goal",
     "num_envs",
+    "max_env_steps",
 }
 TOML_TABLES = {"agent", "reward", "env"}
 
@@ -548,6 +566,7 @@ def run_config_from_args(args: argparse.Namespace) -> Any:
         "start": args.start,
         "goal": args.goal,
         "num_envs": args.num_envs,
+        "max_env_steps": args.max_env_steps,
     }
     if args.config is not None:
         try:
@@ -584,7 +603,13 @@ def _check_run_config(cfg: Any) -> None:
     """ValueError naming the first bad value of a run config (types, ranges, agent keys)."""
     from dronenav_mj.agents.registry import agent_config
 
-    for key, expected in (("episodes", int), ("seed", int), ("algo", str), ("map", str)):
+    for key, expected in (
+        ("episodes", int),
+        ("seed", int),
+        ("max_env_steps", int),
+        ("algo", str),
+        ("map", str),
+    ):
         value = getattr(cfg, key)
         if isinstance(value, bool) or not isinstance(value, expected):
             raise ValueError(f"{key} must be {expected.__name__}, got {value!r}")

@@ -62,6 +62,9 @@ class RunConfig:
     """Start/goal pairs never sampled in training (held out for generalization tests)."""
     num_envs: int = 1
     """Env copies stepped together in training (a vector env; 1 = the plain env)."""
+    max_env_steps: int = 0
+    """Env-step budget: training stops after this many env steps, truncating the episode that
+    spends it (0 = no budget; the episode budget applies either way, whichever ends first)."""
 
     def validate(self) -> None:
         """ValueError naming the first bad field."""
@@ -78,6 +81,11 @@ class RunConfig:
         n = self.num_envs
         if isinstance(n, bool) or not isinstance(n, int) or not 1 <= n <= 4096:
             raise ValueError(f"num_envs must be an integer in [1, 4096], got {n!r}")
+        budget = self.max_env_steps
+        if isinstance(budget, bool) or not isinstance(budget, int) or budget < 0:
+            raise ValueError(f"max_env_steps must be a non-negative integer, got {budget!r}")
+        if budget and n != 1:
+            raise ValueError("max_env_steps needs one env per run (num_envs 1)")
         mdp.check_obs_mode(self.obs_mode, int(self.env.get("patch_size", mdp.DEFAULT_PATCH)))
         if self.start_goal not in mdp.START_GOAL_MODES:
             raise ValueError(f"unknown start_goal {self.start_goal!r} (choose from fixed, random)")

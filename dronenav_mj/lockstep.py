@@ -103,6 +103,7 @@ class LaneEnvs:
         for i, c in enumerate(cfgs):
             env_part = {k: v for k, v in c.to_dict().items() if k not in ("algo", "agent", "seed")}
             env_part.pop("episodes")
+            env_part.pop("max_env_steps")
             groups.setdefault(repr(env_part), []).append(i)
         self.k = len(cfgs)
         self.parts: list[tuple[np.ndarray, Any]] = []
@@ -185,14 +186,15 @@ def fit_lockstep(
     on_episode: LaneHook | None = None,
     progress: bool = False,
 ) -> tuple[list[list[dict[str, Any]]], list[Any]]:
-    """Train every run of `cfgs` for its episode budget: per run its metrics rows (as `fit`
-    writes them) and its trained agent, an ordinary Agent."""
+    """Train every run of `cfgs` for its episode budget (and env-step budget, as `fit` does):
+    per run its metrics rows (as `fit` writes them) and its trained agent, an ordinary Agent."""
     from tqdm import tqdm
 
     from dronenav_mj.train import metrics_row
 
     k = len(cfgs)
     budget = np.array([c.episodes for c in cfgs])
+    step_budget = np.array([c.max_env_steps or np.iinfo(np.int64).max for c in cfgs])
     envs = LaneEnvs(cfgs)
     rows: list[list[dict[str, Any]]] = [[] for _ in range(k)]
     agents: list[Any] = [None] * k
@@ -211,6 +213,7 @@ def fit_lockstep(
             actions[active] = learner.act(obs, explore=True)
             nxt, reward, term, trunc, success, collision, off_grid = envs.step(actions)
             a = active
+            trunc[a] |= env_steps[a] + length[a] + 1 >= step_budget[a]  # the budget is spent
             learner.observe(obs, actions[a], reward[a], nxt[a], term[a], trunc[a])
             ret[a] += reward[a]
             length[a] += 1
@@ -244,7 +247,7 @@ def fit_lockstep(
                     on_episode(i, row, lambda pos=int(pos): learner.lane_agent(pos))
                 ret[i], length[i], off[i] = 0.0, 0, 0
                 bar.update(1)
-                if len(rows[i]) >= budget[i]:
+                if len(rows[i]) >= budget[i] or env_steps[i] >= step_budget[i]:
                     finished.append(i)
             idle = np.setdiff1d(np.flatnonzero(done), a)
             envs.reset(

@@ -137,9 +137,12 @@ def fit(
     progress: bool = False,
     rows: list[dict[str, Any]] | None = None,
     wall_offset: float = 0.0,
+    max_env_steps: int = 0,
 ) -> list[dict[str, Any]]:
     """Train `agent` up to `episodes` episodes; one metrics row per episode.
 
+    `max_env_steps` (0: none) ends training after that many env steps: the step that spends
+    the budget truncates its episode (the agent sees truncated=True), which is the last row.
     `rows` continues an interrupted run: its episodes are taken as done (the env's RNG must
     already be where that run left it).
     """
@@ -153,12 +156,16 @@ def fit(
         total=episodes, initial=start_episode, disable=not progress, desc=agent.algo, unit="ep"
     )
     for episode in range(start_episode, episodes):
+        if max_env_steps and env_steps >= max_env_steps:
+            break
         obs, _ = env.reset(seed=seed if episode == 0 else None)
         ep_return, length, off_grid = 0.0, 0, 0
         success = collision = False
         while True:
             action = agent.act(obs, explore=True)
             next_obs, reward, terminated, truncated, info = env.step(action)
+            if max_env_steps and env_steps + length + 1 >= max_env_steps:
+                truncated = True  # the budget is spent
             agent.observe(obs, action, float(reward), next_obs, terminated, truncated)
             ep_return += float(reward)
             length += 1
@@ -468,7 +475,17 @@ def train_run(
             finally:
                 venv.close()
         else:
-            fit(agent, env, cfg.episodes, cfg.seed, hook, progress, rows, wall_offset)
+            fit(
+                agent,
+                env,
+                cfg.episodes,
+                cfg.seed,
+                hook,
+                progress,
+                rows,
+                wall_offset,
+                cfg.max_env_steps,
+            )
         wall = time.perf_counter() - t0 + wall_offset
         atomic_write_bytes(tmp / "metrics.csv", metrics_csv(rows).encode())
         save_checkpoint(tmp / "agent.pt", agent.state_dict())

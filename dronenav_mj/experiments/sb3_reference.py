@@ -93,6 +93,8 @@ def train_sb3(
         write_json,
     )
 
+    if cfg.max_env_steps:
+        raise ValueError("max_env_steps: the SB3 reference trains by episodes only")
     agent_cfg = agent_config("dqn", cfg.agent)
     env = EpisodeLog(env_from_config(cfg))
     horizon = env.unwrapped.max_episode_steps
