@@ -41,6 +41,10 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _sections(text: str) -> tuple[str, ...]:
+    return tuple(name.strip() for name in text.split(","))
+
+
 def _seed(text: str) -> int:
     try:
         value = int(text)
@@ -422,6 +426,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="trials trained together in one lockstep group (1: each on its own)",
     )
     p.add_argument("--no-sb3", action="store_true", help="leave out the SB3 reference trials")
+    from dronenav_mj.experiments.reproduce import SECTIONS
+
+    p.add_argument(
+        "--sections",
+        type=_sections,
+        default=None,
+        metavar="LIST",
+        help=f"run only these sections of the profile, a comma list of {', '.join(SECTIONS)} "
+        "(default: all it has; each is timed on its own in timing.json)",
+    )
     p.add_argument("--out", type=Path, required=True, help="the reproduction's directory")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -825,6 +839,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         with_algos=tuple(args.with_algo),
         group_size=args.group_size,
         sb3=not args.no_sb3,
+        sections=args.sections,
     )
     print((args.out / ("report-interim.md" if args.interim else "report.md")).read_text())
     if payload["errors"]:

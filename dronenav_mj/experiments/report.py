@@ -211,11 +211,24 @@ MAIN_COLUMNS = [
 ]
 
 
+SECTION_NAMES = {
+    "stochastic_wall_s": "the stochastic section",
+    "three_d_wall_s": "the 3D section",
+    "multi_wall_s": "the multi-drone section",
+    "sb3_wall_s": "the SB3 reference",
+}
+"""How the report names each section's timing.json key (besides the paper's `wall_s`)."""
+
+
 def _wall(timing: dict[str, Any]) -> str:
     if not timing.get("invocations"):
         return "Wall time not recorded"
+    parts = [f"{timing['wall_s']:.0f} s"] if timing.get("wall_s") else []
+    parts += [
+        f"{what} {timing[key]:.0f} s" for key, what in SECTION_NAMES.items() if timing.get(key)
+    ]
     return (
-        f"Wall time {timing['wall_s']:.0f} s with {timing['workers']} worker(s) "
+        f"Wall time {', '.join(parts) or '0 s'} with {timing['workers']} worker(s) "
         f"({timing['backend']}){_invocations(timing)}"
     )
 
@@ -224,7 +237,7 @@ def _invocations(timing: dict[str, Any]) -> str:
     runs = timing.get("invocations", [])
     if len(runs) < 2:
         return ""
-    parts = ", ".join(f"{r['wall_s']:.0f} s" for r in runs)
+    parts = ", ".join(f"{sum(v for k, v in r.items() if k.endswith('wall_s')):.0f} s" for r in runs)
     return f", summed over {len(runs)} invocations of which later ones resumed or skipped trials ({parts})"
 
 

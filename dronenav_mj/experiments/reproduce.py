@@ -7,6 +7,7 @@ import platform
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -243,7 +244,9 @@ def build_trials(profile: Profile, with_algos: tuple[str, ...] = ()) -> list[Tri
             raise ValueError(f"--with-algo {algo}: unknown algo (known: {', '.join(REGISTRY)})")
     if len(set(with_algos)) != len(with_algos):
         raise ValueError("--with-algo: an algorithm is named twice")
-    trials = _paper_trials(profile, with_algos) if profile.paper else []
+    trials = []
+    if profile.paper or profile.sb3:
+        trials = [t for t in _paper_trials(profile, with_algos) if profile.paper or _is_sb3(t)]
     if profile.stochastic is not None:
         extra = tuple(a for a in with_algos if a not in profile.stochastic.algos)
         trials += stochastic.build_trials(profile.stochastic, extra)
@@ -383,14 +386,16 @@ def reproduce(
     with_algos: tuple[str, ...] = (),
     group_size: int = DEFAULT_GROUP_SIZE,
     sb3: bool = True,
+    sections: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) a reproduction into `out`; write results.json, timing.json and report.md.
 
-    Trials that share shapes train in lockstep groups of up to `group_size`. The SB3
-    reference trials run after the others and are timed on their own (`sb3_wall_s`);
-    `sb3=False` leaves them out. `interim=True` runs nothing: it reports the trials finished
-    so far as report-interim.md and results-interim.json (for a long run that is still going
-    or was interrupted).
+    Trials that share shapes train in lockstep groups of up to `group_size`. The sections
+    (SECTIONS; `sections=None`: all the profile has) run one after the other, each timed on
+    its own in timing.json (SECTION_WALL; the SB3 reference last); `sb3=False` leaves the
+    SB3 reference out. `interim=True` runs nothing: it reports the trials finished so far as
+    report-interim.md and results-interim.json (for a long run that is still going or was
+    interrupted).
     """
     from dronenav_mj.experiments.report import write_report
     from dronenav_mj.train import write_json
@@ -401,33 +406,31 @@ def reproduce(
         profile = PROFILES[profile_name]
     else:
         raise ValueError(f"unknown profile {profile_name!r} (choose from {', '.join(PROFILES)})")
+    if sections is not None:
+        profile = with_sections(profile, sections)
+    if not sb3:
+        profile = replace(profile, sb3=False)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: exists and is not a directory")
     trials = build_trials(profile, tuple(with_algos))
-    if not sb3:
-        trials = [t for t in trials if not _is_sb3(t)]
-    if sb3 and profile.sb3 and not sb3_available():
+    if profile.sb3 and not sb3_available():
         print(SB3_MISSING, file=sys.stderr)
     timing_path = out / "timing.json"
     history = _past_invocations(timing_path)
     if interim:
         return _interim_report(profile, tuple(with_algos), trials, out, history)
-    phase = {"key": "wall_s", "t0": time.perf_counter()}
-    this = {
-        "wall_s": 0.0,
-        "sb3_wall_s": 0.0,
-        "workers": workers,
-        "backend": backend,
-        "group_size": group_size,
-        "trials_run": 0,
-    }
+    order = [name for name in SECTIONS if any(section_of(t) == name for t in trials)]
+    phase = {"key": SECTION_WALL[order[0] if order else "paper"], "t0": time.perf_counter()}
+    this: dict[str, Any] = {key: 0.0 for key in SECTION_WALL.values()}
+    this.update(workers=workers, backend=backend, group_size=group_size, trials_run=0)
     lock, stop = threading.Lock(), threading.Event()
 
     def save_timing(finished: int = 0) -> None:
         # kept current while trials run, so a killed invocation still counts
         with lock:
-            this[phase["key"]] = time.perf_counter() - phase["t0"]
+            this[phase["key"]] += time.perf_counter() - phase["t0"]
+            phase["t0"] = time.perf_counter()
             this["trials_run"] += finished
             if out.is_dir():
                 write_json(timing_path, {"complete": False, **_timing_totals(history + [this])})
@@ -440,11 +443,11 @@ def reproduce(
     beat.start()
     by_name: dict[str, dict[str, Any]] = {}
     try:
-        for part in ("wall_s", "sb3_wall_s"):  # the SB3 reference is timed on its own
+        for section in order:  # each section is timed on its own
+            chunk = [t for t in trials if section_of(t) == section]
             save_timing()
             with lock:
-                phase.update(key=part, t0=time.perf_counter())
-            chunk = [t for t in trials if _is_sb3(t) == (part == "sb3_wall_s")]
+                phase.update(key=SECTION_WALL[section], t0=time.perf_counter())
             for r in run_trials(
                 chunk,
                 out / "runs",
@@ -475,6 +478,64 @@ def reproduce(
 
 def _is_sb3(trial: Trial) -> bool:
     return trial.run.get("algo") == "sb3-dqn"
+
+
+SECTIONS = ("paper", "stochastic", "3d", "multi", "sb3")
+"""The parts of a reproduction (`--sections`), in the order an invocation runs them."""
+SECTION_WALL = {
+    "paper": "wall_s",
+    "stochastic": "stochastic_wall_s",
+    "3d": "three_d_wall_s",
+    "multi": "multi_wall_s",
+    "sb3": "sb3_wall_s",
+}
+"""timing.json's key for each section's wall time (`wall_s`: the paper's protocol, no SB3)."""
+_GROUP_SECTION = {"stochastic": "stochastic", "three_d": "3d", "multi": "multi"}
+
+
+def section_of(trial: Trial) -> str:
+    """The section a trial belongs to (SECTIONS)."""
+    if _is_sb3(trial):
+        return "sb3"
+    return _GROUP_SECTION.get(trial.tags.get("group", ""), "paper")
+
+
+def profile_sections(profile: Profile) -> tuple[str, ...]:
+    """The sections a profile runs, in SECTIONS order."""
+    present = {
+        "paper": profile.paper,
+        "stochastic": profile.stochastic is not None,
+        "3d": profile.three_d is not None,
+        "multi": profile.multi is not None,
+        "sb3": profile.sb3,
+    }
+    return tuple(s for s in SECTIONS if present[s])
+
+
+def with_sections(profile: Profile, sections: Sequence[str]) -> Profile:
+    """The profile reduced to `sections` (each one the profile runs)."""
+    have = profile_sections(profile)
+    if len(set(sections)) != len(sections):
+        raise ValueError(f"--sections: a section is named twice in {','.join(sections)}")
+    for name in sections:
+        if name not in SECTIONS:
+            raise ValueError(
+                f"--sections: unknown section {name!r} (choose from {', '.join(SECTIONS)})"
+            )
+        if name not in have:
+            raise ValueError(
+                f"--sections: the {profile.name} profile has no {name} section "
+                f"(it has {', '.join(have)})"
+            )
+    chosen = set(sections)
+    return replace(
+        profile,
+        paper="paper" in chosen,
+        sb3="sb3" in chosen,
+        stochastic=profile.stochastic if "stochastic" in chosen else None,
+        three_d=profile.three_d if "3d" in chosen else None,
+        multi=profile.multi if "multi" in chosen else None,
+    )
 
 
 def _payload(
@@ -558,8 +619,7 @@ def _past_invocations(path: Path) -> list[dict[str, Any]]:
 def _timing_totals(invocations: list[dict[str, Any]]) -> dict[str, Any]:
     last = invocations[-1] if invocations else {}
     return {
-        "wall_s": sum(h["wall_s"] for h in invocations),
-        "sb3_wall_s": sum(h.get("sb3_wall_s", 0.0) for h in invocations),
+        **{key: sum(h.get(key, 0.0) for h in invocations) for key in SECTION_WALL.values()},
         "workers": last.get("workers"),
         "backend": last.get("backend"),
         "invocations": invocations,
