@@ -6,6 +6,7 @@ import sys
 from dataclasses import replace
 
 import pytest
+from test_experiments import TEST_PROFILE
 
 from dronenav_mj.experiments.reproduce import (
     PROFILES,
@@ -28,19 +29,7 @@ SECTION_TINY = StochasticSpec(
     settings=(Setting("slip", "physics5", 0.2),),
     algos=("qlearning",),
 )
-PROFILE = replace(
-    PROFILES["tiny"],
-    name="sections-test",
-    seeds=1,
-    episodes=10,
-    eval_every=5,
-    heldout=2,
-    other_maps=(),
-    random_maps=0,
-    physics_episodes=2,
-    physics_eval_steps=4,
-    stochastic=SECTION_TINY,
-)
+PROFILE = replace(TEST_PROFILE, name="sections-test", seeds=1, episodes=10, stochastic=SECTION_TINY)
 
 
 def test_every_trial_of_the_full_profile_has_one_section():
