@@ -42,4 +42,7 @@ def test_a_tiny_3d_section_trains_evaluates_in_both_worlds_and_reports(tmp_path)
     assert {c["setting"] for c in section["claims"]} == {"detour3d", "all"}
     report = (out / "report.md").read_text()
     assert "## Three-dimensional navigation" in report and "Head to head" not in report
+    for word in ("slip", "phase", "mover"):  # the shared section text says only what ran
+        assert word not in report.lower()
+    assert "1 seeded episode in the grid (reset with seed 0); flown again in MuJoCo" in report
     assert (out / "figures" / "three_d_intervals.png").is_file()

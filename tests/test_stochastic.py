@@ -93,6 +93,7 @@ def test_a_tiny_section_trains_evaluates_and_reports(tiny_run):
     assert agree["agreed"] == agree["episodes"] - len(agree["differing"])
     report = (out / "report.md").read_text()
     assert "## Stochastic and non-stationary worlds" in report and "Head to head" not in report
+    assert "(the phase added on mover maps)" in report and "(so the same slips)" in report
     assert (out / "figures" / "stochastic_intervals.png").is_file()
 
 

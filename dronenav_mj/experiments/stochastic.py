@@ -38,8 +38,8 @@ class Setting:
     """Probability that a move slips to one of its perpendicular moves."""
 
     def describe(self) -> str:
-        """The map and slip in words."""
-        return f"`{self.map}`, slip {self.slip:g}"
+        """The map, and the slip when there is one, in words."""
+        return f"`{self.map}`, slip {self.slip:g}" if self.slip else f"`{self.map}`"
 
 
 SETTINGS = (
@@ -287,14 +287,7 @@ def report_lines(out: Path, payload: dict[str, Any], section_key: str = GROUP) -
         "",
         f"## {spec.get('title', 'Stochastic and non-stationary worlds')}",
         "",
-        f"{len(spec['algos'])} algorithms × {len(settings)} settings × {spec['seeds']} seeds, "
-        f"{spec['episodes']} training episodes each, `{spec['obs']}` observation (the phase added "
-        "on mover maps), every algorithm with its defaults. Settings: "
-        + "; ".join(f"**{s.name}** {s.describe()}" for s in settings)
-        + f". Every episode, in training and in evaluation, ends after at most "
-        f"{spec['max_steps']} steps. Greedy evaluation: {spec['eval_episodes']} seeded episodes "
-        "in the grid (episode i reset with seed i); the first "
-        f"{spec['physics_episodes']} flown again in MuJoCo with the same seeds (the same slips).",
+        intro(spec),
         "",
         "| setting | algorithm | runs | greedy success | greedy return | path / A* (IQM, 95% CI) "
         "| episodes to solve (IQM, 95% CI) | train return | train collision rate "
@@ -358,6 +351,38 @@ def report_lines(out: Path, payload: dict[str, Any], section_key: str = GROUP) -
         ]
     lines += _figure_lines(out, payload, settings, section_key)
     return lines
+
+
+def intro(spec: dict[str, Any]) -> str:
+    """What the section (its spec as the profile stores it) ran, in words: the phase only where
+    a setting has movers, the slips only where one is slippery."""
+    from dronenav_mj.maps import load_map
+
+    settings = [Setting(**s) for s in spec["settings"]]
+    movers = any(load_map(s.map).movers for s in settings)
+    slips = any(s.slip for s in settings)
+    n, flown = spec["eval_episodes"], spec["physics_episodes"]
+    grid = (
+        f"{n} seeded episodes in the grid (episode i reset with seed i)"
+        if n > 1
+        else "1 seeded episode in the grid (reset with seed 0)"
+    )
+    physics = ""
+    if flown == n:
+        physics = f";{'' if n == 1 else ' each'} flown again in MuJoCo with the same seed"
+    elif flown:
+        physics = f"; the first {flown} flown again in MuJoCo with the same seeds"
+    if physics and slips:
+        physics += " (so the same slips)"
+    return (
+        f"{len(spec['algos'])} algorithms × {len(settings)} settings × {spec['seeds']} seeds, "
+        f"{spec['episodes']} training episodes each, `{spec['obs']}` observation"
+        + (" (the phase added on mover maps)" if movers else "")
+        + ", every algorithm with its defaults. Settings: "
+        + "; ".join(f"**{s.name}** {s.describe()}" for s in settings)
+        + f". Every episode, in training and in evaluation, ends after at most "
+        f"{spec['max_steps']} steps. Greedy evaluation: {grid}{physics}."
+    )
 
 
 def _figure_lines(
