@@ -58,16 +58,19 @@ import numpy as np
 from dronenav_mj import mdp
 from dronenav_mj.envs.base import NavEnv
 from dronenav_mj.maps import Cell, GridMap, mover_name
+from dronenav_mj.sim import flight_kernel as kernel
 from dronenav_mj.sim import rules
 from dronenav_mj.sim.airframe import get_airframe
 from dronenav_mj.sim.control import ControlGains, QuadController
 from dronenav_mj.sim.estimate import filter_gain
+from dronenav_mj.sim.mjc import scalar_views
 from dronenav_mj.sim.movers import MoverTrack, min_ticks
 from dronenav_mj.sim.rules import DISTURBANCES, Flight, PhysicsParams
 from dronenav_mj.sim.scene import build_scene, cell_centre, flight_altitude, voxel_boxes
 
-_WARNINGS = tuple(w for name, w in mujoco.mjtWarning.__members__.items() if name != "mjNWARNING")
-"""Every MuJoCo warning counts as a physical failure (a bad state, a full buffer, ...)."""
+_NO_MOVERS = np.zeros((0, 2))
+_NO_NOISE = np.zeros((0, 3))
+_NO_GUSTS = np.zeros((0, 2))
 
 
 def check_camera(model: mujoco.MjModel, camera: object) -> str | int:
@@ -195,10 +198,10 @@ class QuadNavEnv(NavEnv):
 
         self._broken = False
         self._wind_xy = (0.0, 0.0)
-        self._gust_xy = (0.0, 0.0)
-        self._filter_gain = filter_gain(self.sensor_noise, self.control_dt)
-        self._estimate = (0.0, 0.0, 0.0)
-        """The position estimate (sim.estimate) at the last controller tick."""
+        self._state = np.zeros(kernel.STATE_SIZE)
+        """What the flight loop carries from tick to tick and action to action: the position
+        estimate (sim.estimate) at the last controller tick, the integrals, the gust force."""
+        self._spec = self._flight_spec()
         self._last_obs = self.task.observe(self._cell, self._goal, 0)
         self._place(self._cell)
 
@@ -212,7 +215,7 @@ class QuadNavEnv(NavEnv):
         self._draw_episode()
         self._place(self._cell)
         measured = rules.measure(self.np_random, self.sensor_noise, self.data.qpos[:3].tolist())
-        self._estimate = tuple(measured)
+        self._state[kernel.HX : kernel.HX + 3] = measured
         obs = self._observe(self._cell, measured)
         info["sim_time"] = float(self.data.time)
         return obs, info
@@ -280,11 +283,36 @@ class QuadNavEnv(NavEnv):
     # ------------------------------------------------------------ episode set-up
 
     def _bind_data(self) -> None:
-        d = self.data
-        self._qpos_list = d.qpos.tolist
-        self._qvel_list = d.qvel.tolist
+        m, d = self.model, self.data
         self._xfrc = d.xfrc_applied[self._body]
-        self._warnings = [d.warning[int(w)] for w in _WARNINGS]
+        self._qpos = d.qpos
+        self._warning_numbers = d.warning.number
+        """A view of every warning's count: any MuJoCo warning is a physical failure."""
+        mocaps = self._movers.mocaps if self._movers is not None else []
+        ncon, time = scalar_views(d)
+        self._kernel_data = (
+            m._address, d._address, d.qpos, d.qvel, d.ctrl, self._xfrc, ncon, time,
+            d.mocap_pos, np.array(mocaps, dtype=np.int64),
+        )  # fmt: skip
+        """fly_ticks' first arguments: the model, the data and the views of what it reads."""
+        self._law_constants = kernel.law_constants(self.controller)
+        self._path = np.zeros((self.max_ticks + 1, 4))
+        """(time, x, y, z) at the start of every tick of the last flight."""
+
+    def _flight_spec(self) -> np.ndarray:
+        """The flight loop's constants (kernel.FlightSpec); the target is set per flight."""
+        return kernel.FlightSpec(
+            tx=0.0, ty=0.0, tz=0.0, hold=0.0, min_ticks=self._min_ticks,
+            max_ticks=self.max_ticks, substeps=self.substeps,
+            gain=filter_gain(self.sensor_noise, self.control_dt), half_dt=0.5 * self.control_dt,
+            drag_xy=self.drag_xy, drag_dz=self.drag_z - self.drag_xy,
+            ground=float(self.ground_effect), rotor_radius=self._rotor_radius,
+            wind_x=self._wind_xy[0], wind_y=self._wind_xy[1],
+            decay=rules.gust_decay(self.control_dt), dt=self.control_dt,
+            settle_p2=rules.SETTLE_POSITION**2, settle_v2=rules.SETTLE_SPEED**2,
+            tilt_limit=rules.TILT_LIMIT, noisy=float(self.sensor_noise > 0),
+            gusty=float(self.gust > 0),
+        ).array()  # fmt: skip
 
     def _draw_episode(self) -> None:
         """Seeded per-episode disturbances; nothing is drawn for those that are off."""
@@ -294,8 +322,9 @@ class QuadNavEnv(NavEnv):
             self.model.body_inertia[self._body] = self._inertia0 * draws.inertia_scale
         if draws.wind_xy is not None:
             self._wind_xy = draws.wind_xy
+            self._spec[kernel.WIND : kernel.WIND + 2] = draws.wind_xy
         if draws.gust_xy is not None:
-            self._gust_xy = draws.gust_xy
+            self._state[kernel.GX : kernel.GX + 2] = draws.gust_xy
 
     def _place(self, cell: Cell) -> None:
         """Hover at a cell centre: hover keyframe shifted there, zero velocity, forward."""
@@ -311,137 +340,72 @@ class QuadNavEnv(NavEnv):
         d.mocap_pos[self.scene.goal_mocap] = (gx, gy, lift)
         if self._movers is not None:
             self._movers.place(d.mocap_pos, self._steps)
-        self._xfrc[0] = self._wind_xy[0] + self._gust_xy[0]
-        self._xfrc[1] = self._wind_xy[1] + self._gust_xy[1]
+        gust = self._state[kernel.GX : kernel.GX + 2].tolist()
+        self._xfrc[0] = self._wind_xy[0] + gust[0]
+        self._xfrc[1] = self._wind_xy[1] + gust[1]
         self.controller.reset()
-        self._integral = (0.0, 0.0, 0.0)
+        self._state[kernel.IX : kernel.IX + 3] = 0.0
         mujoco.mj_forward(m, d)
 
     # ------------------------------------------------------------ one grid action
 
     def _fly(self, tx: float, ty: float, tz: float, hold: bool) -> Flight:
-        """Run the 100 Hz loop until settled (unless holding), a contact, a tilt or the time cap."""
-        m, d = self.model, self.data
-        step, law = mujoco.mj_step, self.controller.law
-        qpos_list, qvel_list, ctrl, xfrc = self._qpos_list, self._qvel_list, d.ctrl, self._xfrc
-        hook, max_ticks, min_ticks = self.on_tick, self.max_ticks, self._min_ticks
-        record = self.record_trajectory
-        movers, mocap_pos, dt = self._movers, d.mocap_pos, self.control_dt
-        substeps = self.substeps
-        warn_before = sum(w.number for w in self._warnings)
-        settle_p2, settle_v2 = rules.SETTLE_POSITION**2, rules.SETTLE_SPEED**2
-        tilt_limit = rules.TILT_LIMIT
-        noise, gusts = rules.draw_flight(self.np_random, self.params, self.control_dt, max_ticks)
-        noise = None if noise is None else noise.tolist()
-        gusts = None if gusts is None else gusts.tolist()
-        gain, half_dt = self._filter_gain, 0.5 * self.control_dt
-        drag_xy, drag_dz = self.drag_xy, self.drag_z - self.drag_xy
-        ground, rotor_r = self.ground_effect, self._rotor_radius
-        aero = bool(drag_xy or drag_dz or ground)
-        hx, hy, hz = self._estimate
-        ix, iy, iz = self._integral  # the controller's integrals, carried from action to action
-        lvx = lvy = lvz = 0.0
-        gx, gy = self._gust_xy
-        wind_x, wind_y = self._wind_xy
-        decay = rules.gust_decay(self.control_dt)
-        xs: list[float] = []
-        ys: list[float] = []
-        zs: list[float] = []
-        ts: list[float] = []
-        xs_append, ys_append, zs_append = xs.append, ys.append, zs.append
-        settled = tilted = False
-        other = None
-        tick = 0
+        """Run the 100 Hz loop until settled (unless holding), a contact, a tilt or the time cap.
+
+        The ticks run compiled (`sim.flight_kernel.fly_ticks`); Python names a contact's geom
+        and, with an `on_tick` hook, calls it after every tick.
+        """
+        warnings = self._warning_numbers
+        warn_before = int(warnings.sum())
+        noise, gusts = rules.draw_flight(
+            self.np_random, self.params, self.control_dt, self.max_ticks
+        )
+        spec, state = self._spec, self._state
+        spec[kernel.TARGET : kernel.TARGET + 4] = tx, ty, tz, hold
+        state[kernel.LVX : kernel.LVX + 3] = 0.0  # no odometry before the action's first tick
+        mover_from, mover_to = _NO_MOVERS, _NO_MOVERS
+        if self._movers is not None:
+            mover_from, mover_to = self._movers.segment()
+        path, hook = self._path, self.on_tick
+        args = (
+            *self._kernel_data, mover_from, mover_to, self._law_constants, spec, state,
+            _NO_NOISE if noise is None else noise, _NO_GUSTS if gusts is None else gusts, path,
+        )  # fmt: skip
+        tick, resume, other = 0, False, None
         while True:
-            q = qpos_list()
-            v = qvel_list()
-            px, py, pz, qw, qx, qy, qz = q
-            xs_append(px)
-            ys_append(py)
-            zs_append(pz)
-            if record:
-                ts.append(d.time)
-            if noise is None:
-                mx, my, mz = px, py, pz
-            else:  # the position estimate (sim.estimate): odometry, then the noisy fix
-                nx, ny, nz = noise[tick]
-                if tick:
-                    hx += half_dt * (v[0] + lvx)
-                    hy += half_dt * (v[1] + lvy)
-                    hz += half_dt * (v[2] + lvz)
-                hx += gain * (px + nx - hx)
-                hy += gain * (py + ny - hy)
-                hz += gain * (pz + nz - hz)
-                mx, my, mz = hx, hy, hz
-                lvx, lvy, lvz = v[0], v[1], v[2]
-            if d.ncon:
+            what, tick, settled = kernel.fly_ticks(*args, tick, resume, hook is not None)
+            resume = False
+            if what == kernel.TICKED:
+                hook(self)  # type: ignore[misc]
+                continue
+            if what == kernel.CONTACT:
                 other = self._drone_contact()
-                if other is not None:
-                    settled = False
-                    break
-            if qx * qx + qy * qy > tilt_limit:
-                settled, tilted = False, True
-                break
-            ex, ey, ez = tx - mx, ty - my, tz - mz
-            settled = (
-                ex * ex + ey * ey + ez * ez < settle_p2
-                and v[0] * v[0] + v[1] * v[1] + v[2] * v[2] < settle_v2
-            )
-            if (settled and not hold and tick >= min_ticks) or tick == max_ticks:
-                break
-            f0, f1, f2, f3, ix, iy, iz = law(mx, my, mz, q, v, tx, ty, tz, ix, iy, iz)
-            ctrl[0], ctrl[1], ctrl[2], ctrl[3] = f0, f1, f2, f3
-            if movers is not None:
-                movers.move(mocap_pos, (tick + 1) * dt)
-            if gusts is not None:
-                ux, uy = gusts[tick]
-                gx = gx * decay + ux
-                gy = gy * decay + uy
-            if aero:  # linear body drag −R·D·Rᵀ·v = −d_xy·v − (d_z − d_xy)·(b3·v)·b3
-                b3x, b3y = 2.0 * (qx * qz + qw * qy), 2.0 * (qy * qz - qw * qx)
-                b3z = 1.0 - 2.0 * (qx * qx + qy * qy)
-                along = drag_dz * (b3x * v[0] + b3y * v[1] + b3z * v[2])
-                fx = wind_x + gx
-                fy = wind_y + gy
-                fz = 0.0
-                fx -= drag_xy * v[0] + along * b3x
-                fy -= drag_xy * v[1] + along * b3y
-                fz -= drag_xy * v[2] + along * b3z
-                if ground:  # ground_effect_gain of the hub height, on the thrust along b3
-                    height = pz if pz > rotor_r else rotor_r
-                    ratio = rotor_r / (4.0 * height)
-                    ratio *= ratio
-                    extra = (1.0 / (1.0 - ratio) - 1.0) * (f0 + f1 + f2 + f3)
-                    fx += extra * b3x
-                    fy += extra * b3y
-                    fz += extra * b3z
-                xfrc[0], xfrc[1], xfrc[2] = fx, fy, fz
-            elif gusts is not None:
-                xfrc[0] = wind_x + gx
-                xfrc[1] = wind_y + gy
-            step(m, d, substeps)
-            tick += 1
-            if hook is not None:
-                hook(self)
-        self._gust_xy = (gx, gy)
-        self._estimate = (mx, my, mz)
-        self._integral = (ix, iy, iz)
-        if record:
-            self._trajectory = np.array([ts, xs, ys, zs], dtype=np.float64).T
+                if other is None:  # a contact of other geoms: the tick goes on
+                    resume = True
+                    continue
+            break
+        ticks = tick + 1
+        if self.record_trajectory:
+            self._trajectory = path[:ticks].copy()
+        q = self._qpos.tolist()
+        px, py, pz = q[0], q[1], q[2]
         unstable = (
-            tilted
-            or sum(w.number for w in self._warnings) > warn_before
+            what == kernel.TILTED
+            or int(warnings.sum()) > warn_before
             or not all(math.isfinite(value) for value in q)
         )
+        mx, my, mz = state[kernel.MX : kernel.MX + 3].tolist()
         return Flight(
             ticks=tick,
-            settled=settled and not unstable,
+            settled=what == kernel.ENDED and settled and not unstable,
             other=other,
             unstable=unstable,
             position=(px, py, pz),
             measured=(mx, my, mz),
             tracking_error=rules.tracking_error((tx, ty, tz), (px, py, pz)),
-            min_clearance=self._pillars.clearance(self._cell, xs, ys, zs),
+            min_clearance=self._pillars.clearance(
+                self._cell, path[:ticks, 1], path[:ticks, 2], path[:ticks, 3]
+            ),
         )
 
     def _drone_contact(self) -> int | None:

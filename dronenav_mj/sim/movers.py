@@ -71,6 +71,10 @@ class MoverTrack:
         """Begin the action taken at step t: movers go from their step-t to their step-t+1 cells."""
         self._from, self._to = self._xy(t), self._xy(t + 1)
 
+    def segment(self) -> tuple[np.ndarray, np.ndarray]:
+        """(from, to): the movers' (x, y) at the start and the end of the current action."""
+        return self._from, self._to
+
     def move(self, mocap_pos: np.ndarray, elapsed: float) -> None:
         """Put the movers where they are `elapsed` seconds into the action."""
         s = smoothstep(elapsed / MOVER_TIME)
