@@ -1,8 +1,8 @@
 """Lockstep training: K grid-world runs of one algorithm in one process, one lane per run.
 
-The lanes' envs are GridNavVectorEnv copies (one vector env per distinct env config, reset by
-this loop so that each lane draws its start/goal pairs from its own run's generator, as
-GridNavEnv does); the learners are batched (agents.batched_dqn, agents.batched_qlearning).
+The lanes' envs are GridNavVectorEnv copies (one vector env per distinct env config shared by
+several lanes, a GridNavEnv for a lane alone with its config; reset by this loop so that each
+lane draws its start/goal pairs from its own run's generator, as GridNavEnv does); the learners are batched (agents.batched_dqn, agents.batched_qlearning).
 Lanes that have finished their episode budget leave the learner. Each run writes an ordinary
 run directory (config.json, metrics.csv, agent.pt, summary.json) that `eval` reads.
 """
@@ -88,10 +88,11 @@ def make_learner(cfgs: list[RunConfig], specs: list[EnvSpec] | None = None) -> A
 
 
 class LaneEnvs:
-    """One grid env lane per run: vector envs for runs with equal env configs, reset here.
+    """One grid env lane per run: vector envs for runs with equal env configs (a GridNavEnv
+    for a run alone with its config, e.g. on its own map), reset here.
 
     Slips are drawn here, one uniform per step from the lane's own generator as GridNavEnv
-    draws them from its `np_random`, and the vector envs (built without slip) execute them.
+    draws them from its `np_random`, and the envs (built without slip) execute them.
     """
 
     def __init__(self, cfgs: list[RunConfig]) -> None:
@@ -107,18 +108,29 @@ class LaneEnvs:
             groups.setdefault(repr(env_part), []).append(i)
         self.k = len(cfgs)
         self.parts: list[tuple[np.ndarray, Any]] = []
+        self.singles: dict[int, Any] = {}
+        """Lanes alone with their env config: a plain GridNavEnv (a vector env of one copy
+        costs several times its step), drawing its pairs from the lane's generator."""
+        self.retired: set[int] = set()
         self.slip = np.array([mdp.check_slip(c.env.get("slip", 0.0)) for c in cfgs])
+        self.rngs = [seeding.np_random(c.seed)[0] for c in cfgs]
         for lanes in groups.values():
-            cfg = cfgs[lanes[0]]
+            cfg = replace(cfgs[lanes[0]], env={**cfgs[lanes[0]].env, "slip": 0.0})
+            if len(lanes) == 1:
+                env = env_from_config(cfg)
+                env.unwrapped.np_random = self.rngs[lanes[0]]
+                self.singles[lanes[0]] = env
+                continue
             venv = vector_env_from_config(
-                replace(cfg, num_envs=len(lanes), env={**cfg.env, "slip": 0.0}),
-                autoreset_mode="Disabled",
+                replace(cfg, num_envs=len(lanes)), autoreset_mode="Disabled"
             )
             self.parts.append((np.array(lanes), venv))
-        self.rngs = [seeding.np_random(c.seed)[0] for c in cfgs]
-        self.obs = np.zeros(
-            (self.k, self.parts[0][1].single_observation_space.shape[0]), dtype=np.float32
+        space = (
+            self.parts[0][1].single_observation_space
+            if self.parts
+            else next(iter(self.singles.values())).observation_space
         )
+        self.obs = np.zeros((self.k, space.shape[0]), dtype=np.float32)
 
     def _part_of(self, lanes: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, Any]]:
         out = []
@@ -133,6 +145,11 @@ class LaneEnvs:
         (their runs are over) get the map's own pair, drawing nothing."""
         lanes = np.asarray(lanes, dtype=np.int64)
         retired = set() if retire is None else set(int(r) for r in retire)
+        for lane in (int(j) for j in lanes if int(j) in self.singles):
+            if lane in retired:
+                self.retired.add(lane)  # no longer stepped: its run is over
+            else:
+                self.obs[lane] = self.singles[lane].reset()[0]
         for members, local, venv in self._part_of(lanes):
             b = venv.num_envs
             mask = np.zeros(b, dtype=bool)
@@ -172,12 +189,22 @@ class LaneEnvs:
             success[members] = info["is_success"]
             collision[members] = info["collision"]
             off[members] = info["off_grid"]
+        for lane, env in self.singles.items():
+            if lane in self.retired:
+                nxt[lane] = self.obs[lane]
+                continue
+            o, r, te, tr, info = env.step(int(actions[lane]))
+            nxt[lane], reward[lane], term[lane], trunc[lane] = o, r, te, tr
+            success[lane], collision[lane] = info["is_success"], info["collision"]
+            off[lane] = info["off_grid"]
         return nxt, reward, term, trunc, success, collision, off
 
     def close(self) -> None:
-        """Close the vector envs."""
+        """Close the envs."""
         for _, venv in self.parts:
             venv.close()
+        for env in self.singles.values():
+            env.close()
 
 
 def fit_lockstep(
