@@ -3,10 +3,14 @@ batched forward/backward per update, per-run Adam state, clipping, target nets, 
 
 Each run's numbers are those of a DQNAgent with the same seed fed the same transitions: the
 batched matmuls compute every run's slice exactly as a single matmul does, every reduction is
-per run, and Adam is element-wise. Fused Adam runs vector code on blocks of 16 floats and
-scalar code on a tensor's tail, so a parameter whose per-run size is not a multiple of 16
-(a 4-unit output bias, say) is kept as one leaf tensor per run — then every element takes the
-same code path as in a single run. Lanes can be dropped (`keep`) when their runs finish.
+per run, and Adam is element-wise. The backward pass is written out (`_backward`): the kernels
+autograd runs for the forward pass, in its order, without building a graph. One call into
+fused Adam updates every lane; fused Adam runs vector code on blocks of 16 floats and scalar
+code on a tensor's tail, so a parameter whose per-run size is not a multiple of 16 (a 4-unit
+output bias, say) is handed to it one row per lane — then every element takes the same code
+path as in a single run. The runs' bounded random draws (ε-random actions, replay indices)
+come from agents.lane_random, which reproduces each run's Generator.integers stream. Lanes can
+be dropped (`keep`) when their runs finish.
 """
 
 from __future__ import annotations
@@ -20,7 +24,13 @@ import torch.nn.functional as F
 
 from dronenav_mj.agents.base import EnvSpec
 from dronenav_mj.agents.dqn import DQNAgent, DQNConfig, QNetwork, td_target
-from dronenav_mj.agents.replay import NStepAccumulator, PrioritizedReplayBuffer, ReplayBuffer
+from dronenav_mj.agents.lane_random import LaneIntegers
+from dronenav_mj.agents.replay import (
+    NStepAccumulator,
+    PrioritizedReplayBuffer,
+    ReplayBuffer,
+    SumTree,
+)
 
 ADAM_BLOCK = 16
 """Floats per fused-Adam work unit; per-run sizes that are multiples of it are stacked."""
@@ -44,6 +54,27 @@ def _linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
 
 
+def _linear_backward(
+    params: list[torch.Tensor],
+    grads: list[torch.Tensor],
+    i: int,
+    x: torch.Tensor,
+    grad_out: torch.Tensor,
+    need_input: bool = True,
+) -> torch.Tensor | None:
+    """Backward of _linear(x, params[i], params[i + 1]) as autograd runs it: fills grads[i],
+    grads[i + 1] and returns dLoss/dx (None when `need_input` is False)."""
+    w = params[i]
+    if w.shape[1] == 1:  # per lane, as addmm's backward (mm_mat2_backward, column-major weight)
+        lanes = range(len(w))
+        grads[i] = torch.stack([grad_out[j].t().mm(x[j]) for j in lanes])
+        grads[i + 1] = torch.stack([grad_out[j].sum(dim=0) for j in lanes])
+        return torch.stack([grad_out[j].mm(w[j]) for j in lanes]) if need_input else None
+    grads[i] = torch.bmm(grad_out.transpose(1, 2), x)  # = bmm(xᵀ, grad)ᵀ, contiguous
+    grads[i + 1] = grad_out.sum(dim=1)
+    return torch.bmm(grad_out, w) if need_input else None
+
+
 class BatchedDQN:
     """K DQN learners (one per seed) with one batched update per step; lanes = runs."""
 
@@ -62,6 +93,8 @@ class BatchedDQN:
         self.seeds = [int(s) for s in seeds]
         k = len(self.seeds)
         self.rngs = [np.random.default_rng(s) for s in self.seeds]
+        self.lane_ints = LaneIntegers(self.rngs)
+        """The runs' bounded draws (ε-random actions, replay indices), from their own rngs."""
         nets = []
         for s in self.seeds:
             with torch.random.fork_rng(devices=[]):
@@ -75,7 +108,8 @@ class BatchedDQN:
         ]
         self._set_params(stacked)
         self.target = [p.clone() for p in stacked]
-        self._optimizer_state(None)
+        self._adam_step = torch.zeros((), dtype=torch.float32)
+        """Adam's step count, one for all lanes (they update together)."""
         self.steps = 0
         self.updates = 0
         self.episodes = np.zeros(k, dtype=np.int64)
@@ -85,41 +119,88 @@ class BatchedDQN:
 
     # ------------------------------------------------------------ parameters
 
-    def _set_params(self, stacked: list[torch.Tensor]) -> None:
-        """Weights of all lanes: `data[i]` (K, ...) holds parameter i of every lane."""
+    def _set_params(
+        self, stacked: list[torch.Tensor], moments: list[list[torch.Tensor]] | None = None
+    ) -> None:
+        """Weights of all lanes (`data[i]` (K, ...) holds parameter i of every lane) and their
+        Adam moments, stacked the same way (zeros when None)."""
         self.data = stacked
-        self._leaves: list[torch.Tensor | list[torch.Tensor]] = []
-        for d in stacked:
-            if d[0].numel() % ADAM_BLOCK == 0:
-                self._leaves.append(d.requires_grad_(True))
-            else:  # one leaf per lane, sharing the stacked storage
-                self._leaves.append([d[j].detach().requires_grad_(True) for j in range(len(d))])
-        self._adam_params = [
-            p for leaf in self._leaves for p in (leaf if isinstance(leaf, list) else [leaf])
-        ]
-        self._np = [d.detach().numpy() for d in stacked]
+        self._np = [d.numpy() for d in stacked]
+        self._lane_split = [d[0].numel() % ADAM_BLOCK != 0 for d in stacked]
+        if moments is None:
+            moments = [[torch.zeros_like(d) for d in stacked] for _ in range(2)]
+        self._exp_avg, self._exp_avg_sq = moments
+        self._adam_params = self._per_adam_tensor(stacked)
+        self._adam_moments = [self._per_adam_tensor(m) for m in moments]
 
-    def _optimizer_state(self, state: list[dict[str, torch.Tensor]] | None) -> None:
-        self.optimizer = torch.optim.Adam(self._adam_params, lr=self.config.lr, fused=True)
-        if state is not None:
-            for p, s in zip(self._adam_params, state):
-                self.optimizer.state[p] = s
+    def _per_adam_tensor(self, tensors: list[torch.Tensor]) -> list[torch.Tensor]:
+        """Stacked tensors as fused Adam takes them: whole, or one row per lane (_lane_split)."""
+        out: list[torch.Tensor] = []
+        for t, split in zip(tensors, self._lane_split):
+            if split:
+                out.extend(t.unbind(0))
+            else:
+                out.append(t)
+        return out
 
-    def _params(self) -> list[torch.Tensor]:
-        """The stacked parameters as autograd tensors (per-lane leaves stacked)."""
-        return [leaf if not isinstance(leaf, list) else torch.stack(leaf) for leaf in self._leaves]
+    def _adam(self, grads: list[torch.Tensor]) -> None:
+        """One fused Adam step of every lane, as torch.optim.Adam(fused=True) takes it."""
+        self._adam_step.add_(1)
+        params = self._adam_params
+        torch._fused_adam_(
+            params,
+            self._per_adam_tensor(grads),
+            *self._adam_moments,
+            [],
+            [self._adam_step] * len(params),
+            lr=self.config.lr,
+            beta1=0.9,
+            beta2=0.999,
+            weight_decay=0.0,
+            eps=1e-8,
+            amsgrad=False,
+            maximize=False,
+        )
 
-    def _forward(self, params: list[torch.Tensor], x: torch.Tensor) -> torch.Tensor:
-        """Q-values (K, B, A) of observations (K, B, obs_dim), as QNetwork.forward per lane."""
+    def _forward(
+        self, params: list[torch.Tensor], x: torch.Tensor, keep: list[torch.Tensor] | None = None
+    ) -> torch.Tensor:
+        """Q-values (K, B, A) of observations (K, B, obs_dim), as QNetwork.forward per lane;
+        `keep` collects what the backward pass needs (the layer inputs, the dueling streams)."""
         h = x
         for i in range(self._n_hidden):
-            h = _linear(h, params[2 * i], params[2 * i + 1]).relu()
+            if keep is not None:
+                keep.append(h)
+            h = _linear(h, params[2 * i], params[2 * i + 1]).relu_()
+        if keep is not None:
+            keep.append(h)
         head = params[2 * self._n_hidden :]
         if not self.config.dueling:
             return _linear(h, head[0], head[1])
         value = _linear(h, head[0], head[1])
         adv = _linear(h, head[2], head[3])
         return value + (adv - adv.mean(dim=2, keepdim=True))
+
+    def _backward(
+        self, params: list[torch.Tensor], keep: list[torch.Tensor], grad_q: torch.Tensor
+    ) -> list[torch.Tensor]:
+        """Gradients of every parameter given dLoss/dQ (K, B, A): the kernels autograd runs for
+        _forward, in its order (so every lane's bits are those of loss.backward())."""
+        grads: list[torch.Tensor] = [None] * len(params)  # type: ignore[list-item]
+        n = self._n_hidden
+        h = keep[n]
+        if not self.config.dueling:
+            grad_h = _linear_backward(params, grads, 2 * n, h, grad_q)
+        else:
+            a = self.spec.n_actions
+            grad_value = grad_q.sum(dim=2, keepdim=True)
+            grad_adv = grad_q + (-grad_q).sum(dim=2, keepdim=True).expand_as(grad_q) / a
+            grad_h = _linear_backward(params, grads, 2 * n + 2, h, grad_adv)
+            grad_h = _linear_backward(params, grads, 2 * n, h, grad_value) + grad_h
+        for i in range(n - 1, -1, -1):
+            grad_a = torch.ops.aten.threshold_backward(grad_h, keep[i + 1], 0)
+            grad_h = _linear_backward(params, grads, 2 * i, keep[i], grad_a, need_input=i > 0)
+        return grads
 
     @property
     def k(self) -> int:
@@ -129,16 +210,19 @@ class BatchedDQN:
     # ------------------------------------------------------------ replay
 
     def _make_replay(self, k: int) -> None:
+        """Replay arrays with a run axis, slot-major: (capacity, K, ...), so that one step's
+        transitions of all lanes are one contiguous write."""
         cfg, dim = self.config, self.spec.obs_dim
         cap = cfg.buffer_size
-        self.r_obs = np.zeros((k, cap, dim), dtype=np.float32)
-        self.r_next = np.zeros((k, cap, dim), dtype=np.float32)
-        self.r_actions = np.zeros((k, cap), dtype=np.int64)
-        self.r_rewards = np.zeros((k, cap), dtype=np.float32)
-        self.r_dones = np.zeros((k, cap), dtype=np.float32)
-        self.r_discounts = np.zeros((k, cap), dtype=np.float32)
+        self.r_obs = np.zeros((cap, k, dim), dtype=np.float32)
+        self.r_next = np.zeros((cap, k, dim), dtype=np.float32)
+        self.r_actions = np.zeros((cap, k), dtype=np.int64)
+        self.r_rewards = np.zeros((cap, k), dtype=np.float32)
+        self.r_dones = np.zeros((cap, k), dtype=np.float32)
+        self.r_discounts = np.zeros((cap, k), dtype=np.float32)
+        self._columns = k
         self._rows = np.arange(k)
-        """Row of the replay arrays of each current lane (rows of dropped lanes stay unused)."""
+        """Column of the replay arrays of each current lane (those of dropped lanes stay unused)."""
         if cfg.per:
             self.buffers: list[ReplayBuffer] = [
                 PrioritizedReplayBuffer(1, dim, rng, cfg.per_alpha, cfg.per_eps)
@@ -149,28 +233,27 @@ class BatchedDQN:
         for j, buf in enumerate(self.buffers):
             self._view(j, buf)
             if cfg.per:
-                from dronenav_mj.agents.replay import SumTree
-
                 buf.tree = SumTree(cap)  # type: ignore[attr-defined]
         self.nsteps = [NStepAccumulator(cfg.n_step, cfg.gamma) for _ in range(k)]
 
     def _view(self, j: int, buf: ReplayBuffer) -> None:
-        """Point lane j's buffer at its row of the stacked replay arrays."""
+        """Point lane j's buffer at its column of the stacked replay arrays."""
         buf.capacity = self.config.buffer_size
-        buf.obs, buf.next_obs = self.r_obs[j], self.r_next[j]
-        buf.actions, buf.rewards = self.r_actions[j], self.r_rewards[j]
-        buf.dones, buf.discounts = self.r_dones[j], self.r_discounts[j]
+        buf.obs, buf.next_obs = self.r_obs[:, j], self.r_next[:, j]
+        buf.actions, buf.rewards = self.r_actions[:, j], self.r_rewards[:, j]
+        buf.dones, buf.discounts = self.r_dones[:, j], self.r_discounts[:, j]
 
     def _store(self, obs, actions, rewards, next_obs, terminated, truncated) -> None:
         cfg = self.config
         if cfg.n_step == 1 and not cfg.per:
-            pos, rows = self.buffers[0].pos, self._rows
-            self.r_obs[rows, pos] = obs
-            self.r_actions[rows, pos] = actions
-            self.r_rewards[rows, pos] = rewards
-            self.r_next[rows, pos] = next_obs
-            self.r_dones[rows, pos] = terminated
-            self.r_discounts[rows, pos] = cfg.gamma
+            pos = self.buffers[0].pos
+            rows = slice(None) if len(self._rows) == self._columns else self._rows
+            self.r_obs[pos, rows] = obs
+            self.r_actions[pos, rows] = actions
+            self.r_rewards[pos, rows] = rewards
+            self.r_next[pos, rows] = next_obs
+            self.r_dones[pos, rows] = terminated
+            self.r_discounts[pos, rows] = cfg.gamma
             nxt, size = (pos + 1) % cfg.buffer_size, min(self.buffers[0].size + 1, cfg.buffer_size)
             for buf in self.buffers:
                 buf.pos, buf.size = nxt, size
@@ -196,15 +279,17 @@ class BatchedDQN:
             beta = self.beta
             batches = [buf.sample(b, beta) for buf in self.buffers]  # type: ignore[call-arg]
             return tuple(np.stack(field) for field in zip(*batches))
-        idx = np.stack([buf.rng.integers(0, buf.size, size=b) for buf in self.buffers])
-        rows = self._rows[:, None]
+        sizes = [buf.size for buf in self.buffers]  # n-step windows fill lanes unevenly
+        idx = self.lane_ints.below(sizes[0] if self.config.n_step == 1 else np.array(sizes), b)
+        flat = idx * self._columns + self._rows[:, None]
+        dim = self.spec.obs_dim
         return (
-            self.r_obs[rows, idx],
-            self.r_actions[rows, idx],
-            self.r_rewards[rows, idx],
-            self.r_next[rows, idx],
-            self.r_dones[rows, idx],
-            self.r_discounts[rows, idx],
+            self.r_obs.reshape(-1, dim).take(flat, axis=0),
+            self.r_actions.reshape(-1).take(flat),
+            self.r_rewards.reshape(-1).take(flat),
+            self.r_next.reshape(-1, dim).take(flat, axis=0),
+            self.r_dones.reshape(-1).take(flat),
+            self.r_discounts.reshape(-1).take(flat),
             idx,
             None,
         )
@@ -214,10 +299,11 @@ class BatchedDQN:
     epsilon = DQNAgent.epsilon  # the same schedules: every lane is at the same env step
     beta = DQNAgent.beta
 
-    def greedy(self, obs: np.ndarray) -> np.ndarray:
-        """argmax_a Q(obs_j, a) of every lane j (obs: (K, obs_dim)), as NumpyGreedy computes it."""
+    def greedy(self, obs: np.ndarray, lanes: np.ndarray | None = None) -> np.ndarray:
+        """argmax_a Q(obs_j, a) of every lane j (obs: (K, obs_dim)), as NumpyGreedy computes it;
+        with `lanes`, of those lanes only (obs: one row per lane named)."""
         h = np.asarray(obs, dtype=np.float32)
-        layers = self._np
+        layers = self._np if lanes is None else [w[lanes] for w in self._np]
         n = self._n_hidden
         for i in range(n):
             h = np.maximum((layers[2 * i] * h[:, None, :]).sum(axis=2) + layers[2 * i + 1], 0.0)
@@ -225,15 +311,23 @@ class BatchedDQN:
         return np.argmax((w * h[:, None, :]).sum(axis=2) + b, axis=1)
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
-        """ε-greedy actions of all lanes, each drawn from its own run's RNG."""
-        actions = self.greedy(obs)
-        self._explored = np.zeros(len(actions), dtype=bool)
+        """ε-greedy actions of all lanes, each drawn from its own run's RNG (the greedy action
+        is computed only for the lanes that do not explore)."""
+        k = len(obs)
+        explored = np.zeros(k, dtype=bool)
         if explore:
-            eps, n = self.epsilon, self.spec.n_actions
-            for j, rng in enumerate(self.rngs):
-                if rng.random() < eps:
-                    actions[j] = rng.integers(n)
-                    self._explored[j] = True
+            eps = self.epsilon
+            explored[:] = [rng.random() < eps for rng in self.rngs]
+        self._explored = explored
+        greedy = np.flatnonzero(~explored)
+        actions = np.empty(k, dtype=np.int64)
+        if 2 * greedy.size > k:
+            actions[:] = self.greedy(obs)
+        elif greedy.size:
+            actions[greedy] = self.greedy(obs[greedy], greedy)
+        n = self.spec.n_actions
+        for j in np.flatnonzero(explored):
+            actions[j] = self.lane_ints.one(int(j), n)
         return actions
 
     # ------------------------------------------------------------ learning
@@ -260,72 +354,74 @@ class BatchedDQN:
 
     def _learn(self) -> None:
         cfg = self.config
-        k, a = self.k, self.spec.n_actions
         obs, actions, rewards, next_obs, dones, discounts, idx, weights = self._sample()
         next_t = torch.from_numpy(next_obs)
-        params = self._params()
-        with torch.no_grad():
-            online_next = self._forward(params, next_t).reshape(-1, a) if cfg.double else None
-            target = td_target(
-                self._forward(self.target, next_t).reshape(-1, a),
-                torch.from_numpy(rewards).reshape(-1),
-                torch.from_numpy(discounts).reshape(-1),
-                torch.from_numpy(dones).reshape(-1),
-                online_next,
-            ).reshape(k, -1)
-        q = self._forward(params, torch.from_numpy(obs))
-        q = q.gather(2, torch.from_numpy(actions).unsqueeze(2)).squeeze(2)
-        if cfg.loss == "mse":
-            per_sample = F.mse_loss(q, target, reduction="none")
-        else:
-            per_sample = F.smooth_l1_loss(q, target, reduction="none")
+        params = self.data
+        q_next = self._forward(self.target, next_t)
+        online_next = self._forward(params, next_t) if cfg.double else None
+        target = td_target(
+            q_next.view(-1, q_next.shape[2]),
+            torch.from_numpy(rewards).view(-1),
+            torch.from_numpy(discounts).view(-1),
+            torch.from_numpy(dones).view(-1),
+            None if online_next is None else online_next.view(-1, online_next.shape[2]),
+        ).view(q_next.shape[:2])
+        keep: list[torch.Tensor] = []
+        q_all = self._forward(params, torch.from_numpy(obs), keep)
+        index = torch.from_numpy(actions).unsqueeze(2)
+        q = q_all.gather(2, index).squeeze(2)
+        loss_fn = F.mse_loss if cfg.loss == "mse" else F.smooth_l1_loss
+        per_sample = loss_fn(q, target, reduction="none")
+        b = q.shape[1]
+        grad = self._mean_grad(b)  # d(mean over the batch)/d(sample), as autograd's mean
         if cfg.per:
-            per_sample = torch.from_numpy(weights) * per_sample
+            w = torch.from_numpy(weights)
+            per_sample = w * per_sample
+            grad = grad * w
         loss = per_sample.mean(dim=1)
-        for p in self._adam_params:
-            p.grad = None
-        loss.sum().backward()
+        if cfg.loss == "mse":
+            grad_q = torch.ops.aten.mse_loss_backward(grad, q, target, 0)
+        else:
+            grad_q = torch.ops.aten.smooth_l1_loss_backward(grad, q, target, 0, 1.0)
+        grad_all = torch.zeros_like(q_all).scatter_add_(2, index, grad_q.unsqueeze(2))
+        grads = self._backward(params, keep, grad_all)
         if cfg.max_grad_norm > 0:
-            self._clip()
-        self.optimizer.step()
+            self._clip(grads)
+        self._adam(grads)
         if cfg.per:
-            td = (target - q).detach().numpy()
+            td = (target - q).numpy()
             for j, buf in enumerate(self.buffers):
                 buf.update_priorities(idx[j], td[j])  # type: ignore[attr-defined]
         self.updates += 1
-        self._loss_sum += loss.detach().numpy()
+        self._loss_sum += loss.numpy()
         self._loss_count += 1
 
-    def _clip(self) -> None:
-        """clip_grad_norm_ of each lane on its own gradients."""
+    def _mean_grad(self, b: int) -> torch.Tensor:
+        """(K, B) filled with 1/B, the gradient of a per-lane batch mean (cached)."""
+        cached = getattr(self, "_mean_grad_cache", None)
+        if cached is None or cached.shape != (self.k, b):
+            cached = self._mean_grad_cache = torch.ones(self.k, b) / b
+        return cached
+
+    def _clip(self, grads: list[torch.Tensor]) -> None:
+        """clip_grad_norm_ of each lane on its own gradients (norm of the per-tensor norms)."""
         k = self.k
-        grads = []
-        for leaf in self._leaves:
-            if isinstance(leaf, list):
-                grads.append(torch.stack([p.grad for p in leaf]))  # type: ignore[misc]
-            else:
-                grads.append(leaf.grad)
-        norms = torch.stack([torch.linalg.vector_norm(g.reshape(k, -1), dim=1) for g in grads], 1)
+        norms = torch.stack([torch.linalg.vector_norm(g.view(k, -1), dim=1) for g in grads], 1)
         total = torch.linalg.vector_norm(norms, dim=1)
         coef = torch.clamp(self.config.max_grad_norm / (total + 1e-6), max=1.0)
-        for leaf, g in zip(self._leaves, grads):
-            if isinstance(leaf, list):
-                for j, p in enumerate(leaf):
-                    p.grad.mul_(coef[j])  # type: ignore[union-attr]
-            else:
-                g.mul_(coef.view(k, *([1] * (g.dim() - 1))))
+        for g in grads:
+            g.mul_(coef.view(k, *([1] * (g.dim() - 1))))
 
     def _sync_target(self) -> None:
         tau = self.config.tau
-        with torch.no_grad():
-            for t, d, leaf in zip(self.target, self.data, self._leaves):
-                if tau == 1.0:
-                    t.copy_(d)
-                elif isinstance(leaf, list):
-                    for j in range(len(leaf)):
-                        t[j].lerp_(d[j], tau)
-                else:
-                    t.lerp_(d, tau)
+        for t, d, split in zip(self.target, self.data, self._lane_split):
+            if tau == 1.0:
+                t.copy_(d)
+            elif split:
+                for j in range(len(d)):
+                    t[j].lerp_(d[j], tau)
+            else:
+                t.lerp_(d, tau)
 
     def end_episode(self, lanes: np.ndarray) -> list[dict[str, float]]:
         """Close the episodes of `lanes`: per lane ε, mean loss of its updates, updates so far."""
@@ -353,33 +449,13 @@ class BatchedDQN:
         """Go on with only `lanes` (indices into the current lanes, in order)."""
         lanes = np.asarray(lanes, dtype=np.int64)
         sel = torch.from_numpy(lanes)
-        old_state = [self.optimizer.state[p] for p in self._adam_params]
-        state = []
-        i = 0
-        for leaf in self._leaves:
-            if isinstance(leaf, list):
-                state += [old_state[i + j] for j in lanes]
-                i += len(leaf)
-            else:
-                s = old_state[i]
-                state.append(
-                    {
-                        "step": s["step"].clone(),
-                        "exp_avg": s["exp_avg"].index_select(0, sel),
-                        "exp_avg_sq": s["exp_avg_sq"].index_select(0, sel),
-                    }
-                    if s
-                    else {}
-                )
-                i += 1
-        with torch.no_grad():
-            stacked = [d.detach().index_select(0, sel) for d in self.data]
-            self.target = [t.index_select(0, sel) for t in self.target]
-        self._set_params(stacked)
-        self._optimizer_state(state)
+        self.target = [t.index_select(0, sel) for t in self.target]
+        moments = [[m.index_select(0, sel) for m in ms] for ms in (self._exp_avg, self._exp_avg_sq)]
+        self._set_params([d.index_select(0, sel) for d in self.data], moments)
         self.seeds = [self.seeds[j] for j in lanes]
         self.specs = [self.specs[j] for j in lanes]
         self.rngs = [self.rngs[j] for j in lanes]
+        self.lane_ints.keep(lanes)
         self.episodes = self.episodes[lanes]
         self._loss_sum = self._loss_sum[lanes]
         self._loss_count = self._loss_count[lanes]
