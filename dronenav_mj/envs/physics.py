@@ -311,7 +311,7 @@ class QuadNavEnv(NavEnv):
             decay=rules.gust_decay(self.control_dt), dt=self.control_dt,
             settle_p2=rules.SETTLE_POSITION**2, settle_v2=rules.SETTLE_SPEED**2,
             tilt_limit=rules.TILT_LIMIT, noisy=float(self.sensor_noise > 0),
-            gusty=float(self.gust > 0),
+            gusty=float(self.gust > 0), movers=float(self._movers is not None),
         ).array()  # fmt: skip
 
     def _draw_episode(self) -> None:

@@ -47,7 +47,8 @@ class BatchQuadController:
         self.gravity = scalar.gravity
         self.mixer = scalar.mixer
         self._law = scalar.law
-        k = scalar.folded  # the same constants as the scalar law: sim.control.fold_gains
+        self.folded = k = scalar.folded  # the scalar law's constants: sim.control.fold_gains
+        self.ctrl_low, self.ctrl_high = scalar.ctrl_low, scalar.ctrl_high
         # scalars as 0-d arrays: numpy combines those with arrays faster than Python floats
         c = np.asarray
         self._km = c(k.km)

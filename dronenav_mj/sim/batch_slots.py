@@ -3,8 +3,10 @@
 A slot is one world of a batch model (`sim.batch_scene`); all worlds are identical, so a slot is
 only a place to simulate. The copies still flying occupy slots 0..n-1 across the models (k
 worlds each); every other slot hovers, unmoving, at a parking pose and is never read. A model
-with no flying copy is not stepped. A pool is stepped by one thread; `sim.batch_flight.Lanes`
-flies several pools on threads of their own.
+with no flying copy is not stepped. A pool loads the copies' states into its slots and hands
+its per-model views (`SlotPool.views`) to `sim.batch_kernel.fly_pool`, which steps, packs and
+parks them; a pool is stepped by one thread, and `sim.batch_flight.Lanes` flies several pools on
+threads of their own.
 """
 
 from __future__ import annotations
@@ -12,10 +14,9 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from dronenav_mj.sim.batch_kernel import BAD_VALUE, park
 from dronenav_mj.sim.batch_scene import BatchScene
-
-BAD_VALUE = 1e10
-"""MuJoCo's mjMAXVAL: a state entry beyond it (or not finite) is a bad state."""
+from dronenav_mj.sim.mjc import scalar_views
 
 
 def bad_rows(qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
@@ -42,6 +43,10 @@ class SimClock:
         return self._times[steps]
 
 
+_VIEWS = ("qpos", "qvel", "warm", "ctrl", "xfrc", "mass", "inertia")
+"""The per-world arrays of Slots that fly_pool takes, in its order."""
+
+
 class Slots:
     """One batch model and its data, with (worlds, ...) views of every world's drone state."""
 
@@ -59,7 +64,6 @@ class Slots:
         self.mass = model.body_mass[1 : k + 1]
         self.inertia = model.body_inertia[1 : k + 1]
         self.warnings = d.warning.number
-        self.warned = self.warnings.tobytes()
 
 
 class SlotPool:
@@ -83,9 +87,20 @@ class SlotPool:
         self.hover_ctrl = single.hover_ctrl.copy()
         self.mass0 = float(single.model.body_mass[single.drone_body])
         self.inertia0 = single.model.body_inertia[single.drone_body].copy()
-        s = k * len(models)
-        self._qbuf = np.empty((s, 7))
-        self._vbuf = np.empty((s, 6))
+        slots = self.slots
+        mocap = [s.mocap if s.mocap is not None else np.zeros((k, 0, 3)) for s in slots]
+        self.views = (
+            np.array([s.model._address for s in slots], dtype=np.int64),
+            np.array([s.data._address for s in slots], dtype=np.int64),
+            *(tuple(getattr(s, name) for s in slots) for name in _VIEWS),
+            tuple(mocap),
+            tuple(scalar_views(s.data)[0] for s in slots),
+            tuple(s.warnings for s in slots),
+        )
+        """sim.batch_kernel.fly_pool's first arguments: the models' and datas' addresses and,
+        one array per model, the views of what it reads and writes."""
+        self.warned = np.zeros((len(slots), self.slots[0].warnings.size), dtype=np.int32)
+        """Each model's warning counts when it was loaded or last stepped."""
 
     def load(
         self,
@@ -110,81 +125,8 @@ class SlotPool:
             if mass is not None and inertia is not None:
                 slots.mass[:m] = mass[lo:hi]
                 slots.inertia[:m] = inertia[lo:hi]
-            self.park(slots, m)
-            slots.warned = slots.warnings.tobytes()
-
-    def park(self, slots: Slots, start: int) -> None:
-        """Slots `start`.. of a model hover, unmoving, at the parking pose (never read)."""
-        slots.qpos[start:] = self.park_qpos
-        slots.qvel[start:] = 0.0
-        slots.warm[start:] = 0.0
-        slots.ctrl[start:] = self.hover_ctrl
-        slots.xfrc[start:] = 0.0
-        slots.mass[start:] = self.mass0
-        slots.inertia[start:] = self.inertia0
-
-    def gather(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """qpos (n, 7) and qvel (n, 6) of slots 0..n-1 (views when one model holds them all)."""
-        k = self.k
-        if n <= k:
-            return self.slots[0].qpos[:n], self.slots[0].qvel[:n]
-        used = -(-n // k)
-        np.concatenate([s.qpos for s in self.slots[:used]], out=self._qbuf[: used * k])
-        np.concatenate([s.qvel for s in self.slots[:used]], out=self._vbuf[: used * k])
-        return self._qbuf[:n], self._vbuf[:n]
-
-    def warm(self, slot: int) -> np.ndarray:
-        """The solver warm start of one slot."""
-        return self.slots[slot // self.k].warm[slot % self.k]
-
-    def compact(self, done: np.ndarray) -> None:
-        """Move flying slots from beyond the new active range into the holes the finished left."""
-        k = self.k
-        n = done.size
-        n_new = n - int(done.sum())
-        dst = np.flatnonzero(done[:n_new])
-        src = np.flatnonzero(~done[n_new:]) + n_new
-        for s, t in zip(src.tolist(), dst.tolist(), strict=True):
-            a, i = self.slots[s // k], s % k
-            z, j = self.slots[t // k], t % k
-            z.qpos[j] = a.qpos[i]
-            z.qvel[j] = a.qvel[i]
-            z.warm[j] = a.warm[i]
-            z.xfrc[j] = a.xfrc[i]
-            z.mass[j] = a.mass[i]
-            z.inertia[j] = a.inertia[i]
-        # the slots freed beyond the active range hover out of the way until the flight ends
-        for c in range(n_new // k, -(-n // k)):
-            self.park(self.slots[c], max(0, n_new - c * k))
-
-    def step(
-        self,
-        n: int,
-        forces: np.ndarray,
-        force: np.ndarray | None,
-        movers: np.ndarray | None,
-        broken: np.ndarray,
-    ) -> None:
-        """Motor forces (4, n), external forces (n, 2 or 3) and mover (x, y) into slots 0..n-1,
-        one controller tick of physics; a model warning is charged to its slots that went bad
-        (to all of them when none did)."""
-        k = self.k
-        for c, lo in enumerate(range(0, n, k)):
-            slots, hi = self.slots[c], min(n, lo + k)
-            slots.ctrl[: hi - lo] = forces[:, lo:hi].T
-            if movers is not None:
-                slots.mocap[: hi - lo, :, :2] = movers[lo:hi]  # type: ignore[index]
-            if force is not None:
-                slots.xfrc[: hi - lo, : force.shape[1]] = force[lo:hi]
-        for slots in self.slots[: -(-n // k)]:  # mj_step releases the GIL while MuJoCo runs
-            mujoco.mj_step(slots.model, slots.data, self.substeps)
-        for c, lo in enumerate(range(0, n, k)):
-            slots, hi = self.slots[c], min(n, lo + k)
-            warnings = slots.warnings.tobytes()
-            if warnings != slots.warned:
-                slots.warned = warnings
-                bad = bad_rows(slots.qpos[: hi - lo], slots.qvel[: hi - lo])
-                broken[lo:hi] |= bad if bad.any() else True
+            park(*self.views[2:9], c, m, self.park_qpos, self.hover_ctrl, self.mass0, self.inertia0)
+            self.warned[c] = slots.warnings
 
     def contacts_of(self, n: int) -> dict[int, tuple[int, int]]:
         """{slot: (drone geom, other geom)} of flying slots 0..n-1 from their models' last step."""

@@ -41,7 +41,7 @@ HX, IX, LVX, GX, MX = 0, 3, 6, 9, 11
 
 
 class FlightSpec(NamedTuple):
-    """The constants of one flight, as the float array `fly_ticks` reads (`spec.array()`)."""
+    """The constants of one flight, as the float array the loops read (`spec.array()`)."""
 
     tx: float
     ty: float
@@ -72,6 +72,8 @@ class FlightSpec(NamedTuple):
     """1: sensor noise (the estimate filters `noise`), 0: the estimate is the true position."""
     gusty: float
     """1: gust increments `gusts` drive the gust force."""
+    movers: float
+    """1: a mover map (fly_pool; fly_ticks reads its mover ids)."""
 
     def array(self) -> np.ndarray:
         """The spec as fly_ticks reads it."""
