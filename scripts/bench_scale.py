@@ -13,7 +13,9 @@ Section `batched_physics`: physics steps/s (summed over the copies: every copy's
 QuadNavEnv under the same policy (`batched_physics_vs_single`: wall-clock ratio per B, the vector
 env stepping its models on every core; `batched_physics_1thread_vs_single`: on one thread), and
 against raw `mj_step` (5 substeps per call, constant hover controls) on the vector env's own
-batch models in this thread.
+batch models in this thread. Its measurements run interleaved, `--seconds` each, once per round
+(`--rounds`, default 5), and its figures are medians over the rounds, the ratios medians of each
+round's ratio to that round's single env (`batched_physics_vs_single_per_round` lists them).
 """
 
 from __future__ import annotations
@@ -120,19 +122,30 @@ def print_vector_grid(result: dict) -> None:
     print(f"goal >= 10 M env steps/s at B={big}: {goal}")
 
 
-LANES: dict[int, int] = {}
-"""Threads (lanes) QuadNavVectorEnv(B) chose by default, by B."""
+ROUNDS = 5
+"""Rounds of the batched-physics section: every measurement once a round, interleaved."""
 
 
-def batched_physics_rate(
-    num_envs: int, seconds: float, map: str = PHYSICS_MAP, threads: int | None = None
-) -> tuple:
-    """Physics steps/s (wall, CPU) of QuadNavVectorEnv(num_envs) under random actions."""
+def _slice(run_chunk: Callable[[], int], seconds: float) -> tuple[float, float]:
+    """(wall-clock rate, CPU-time rate) of `run_chunk` (returns steps) over about `seconds`."""
+    steps = 0
+    w0, c0 = time.perf_counter(), time.process_time()
+    while True:
+        steps += run_chunk()
+        wall = time.perf_counter() - w0
+        if wall >= seconds:
+            break
+    return steps / wall, steps / max(time.process_time() - c0, 1e-9)
+
+
+def batched_physics_chunk(
+    num_envs: int, map: str = PHYSICS_MAP, threads: int | None = None
+) -> tuple[Callable[[], int], int]:
+    """One vector step of QuadNavVectorEnv(num_envs) under random actions (returns its physics
+    steps), and the threads (lanes) the env flies them on."""
     from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
 
     env = QuadNavVectorEnv(num_envs, map, threads=threads)
-    if threads is None:
-        LANES[num_envs] = env.threads
     env.reset(seed=0)
     rng = np.random.default_rng(0)
 
@@ -140,11 +153,11 @@ def batched_physics_rate(
         _, _, _, _, info = env.step(rng.integers(0, 4, size=num_envs))
         return int(info["physics_steps"].sum())
 
-    return _timed(run_chunk, seconds)
+    return run_chunk, env.threads
 
 
-def single_physics_rate(seconds: float, map: str = PHYSICS_MAP) -> tuple[float, float]:
-    """Physics steps/s (wall, CPU) of one QuadNavEnv under random actions, resetting at the end."""
+def single_physics_chunk(map: str = PHYSICS_MAP) -> Callable[[], int]:
+    """16 random actions of one QuadNavEnv, resetting at episode ends (returns physics steps)."""
     from dronenav_mj.envs.physics import QuadNavEnv
 
     env = QuadNavEnv(map)
@@ -160,11 +173,11 @@ def single_physics_rate(seconds: float, map: str = PHYSICS_MAP) -> tuple[float, 
                 env.reset()
         return steps
 
-    return _timed(run_chunk, seconds)
+    return run_chunk
 
 
-def raw_mj_step_rate(num_envs: int, seconds: float, map: str = PHYSICS_MAP) -> tuple:
-    """Drone physics steps/s (wall, CPU) of bare mj_step on QuadNavVectorEnv(num_envs)'s models."""
+def raw_mj_step_chunk(num_envs: int, map: str = PHYSICS_MAP) -> Callable[[], int]:
+    """20 ticks of bare mj_step on QuadNavVectorEnv(num_envs)'s models (returns drone steps)."""
     import mujoco
 
     from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
@@ -185,34 +198,66 @@ def raw_mj_step_rate(num_envs: int, seconds: float, map: str = PHYSICS_MAP) -> t
                 mujoco.mj_step(model, data, substeps)
         return ticks * substeps * drones
 
-    return _timed(run_chunk, seconds)
+    return run_chunk
 
 
-def bench_batched_physics(seconds: float = 1.0, sizes: tuple[int, ...] = PHYSICS_SIZES) -> dict:
-    """QuadNavVectorEnv physics steps/s per B vs one QuadNavEnv and vs raw mj_step."""
-    single, single_cpu = single_physics_rate(seconds)
-    batched, batched_cpu, raw, raw_cpu, one, one_cpu = {}, {}, {}, {}, {}, {}
+def bench_batched_physics(
+    seconds: float = 1.0, sizes: tuple[int, ...] = PHYSICS_SIZES, rounds: int = ROUNDS
+) -> dict:
+    """QuadNavVectorEnv physics steps/s per B vs one QuadNavEnv and vs raw mj_step.
+
+    Every measurement runs once a round for `seconds`, the rounds interleaved, and each figure is
+    the median over the rounds; a ratio to the single env is the median of the rounds' ratios
+    (each against the single env measured in the same round), so a burst of other load on a
+    shared machine moves one round, not the figure.
+    """
+    chunks: dict[str, Callable[[], int]] = {"single": single_physics_chunk()}
+    lanes = {}
     for b in sizes:
-        batched[str(b)], batched_cpu[str(b)] = batched_physics_rate(b, seconds)
-        one[str(b)], one_cpu[str(b)] = batched_physics_rate(b, seconds, threads=1)
-        raw[str(b)], raw_cpu[str(b)] = raw_mj_step_rate(b, seconds)
+        chunks[f"batched {b}"], lanes[str(b)] = batched_physics_chunk(b)
+        chunks[f"1thread {b}"], _ = batched_physics_chunk(b, threads=1)
+        chunks[f"raw {b}"] = raw_mj_step_chunk(b)
+    for run_chunk in chunks.values():
+        run_chunk()  # warm-up (and compilation)
+    walls: dict[str, list[float]] = {name: [] for name in chunks}
+    cpus: dict[str, list[float]] = {name: [] for name in chunks}
+    for _ in range(rounds):
+        for name, run_chunk in chunks.items():
+            wall, cpu = _slice(run_chunk, seconds)
+            walls[name].append(wall)
+            cpus[name].append(cpu)
+
+    def median(name: str, clock: dict[str, list[float]] = walls) -> float:
+        return float(np.median(clock[name]))
+
+    def vs_single(kind: str) -> dict[str, float]:
+        ratios = {str(b): np.divide(walls[f"{kind} {b}"], walls["single"]) for b in sizes}
+        return {b: float(np.median(r)) for b, r in ratios.items()}
+
     return {
-        "batched_physics_vs_single": {b: rate / single for b, rate in batched.items()},
+        "batched_physics_vs_single": vs_single("batched"),
         "batched_physics_threads": len(os.sched_getaffinity(0))
         if hasattr(os, "sched_getaffinity")
         else 1,
-        "batched_physics_lanes": {str(b): LANES[b] for b in sizes},
-        "batched_physics_1thread_vs_single": {b: rate / single for b, rate in one.items()},
+        "batched_physics_lanes": lanes,
+        "batched_physics_1thread_vs_single": vs_single("1thread"),
+        "batched_physics_rounds": rounds,
+        "batched_physics_vs_single_per_round": {
+            str(b): np.divide(walls[f"batched {b}"], walls["single"]).round(3).tolist()
+            for b in sizes
+        },
         "physics_map": PHYSICS_MAP,
         "batched_physics_B": list(sizes),
-        "single_physics_steps_per_s": single,
-        "batched_physics_steps_per_s": batched,
-        "raw_mj_step_per_s": raw,
-        "single_physics_cpu_steps_per_s": single_cpu,
-        "batched_physics_cpu_steps_per_s": batched_cpu,
-        "raw_mj_step_cpu_per_s": raw_cpu,
-        "batched_physics_1thread_steps_per_s": one,
-        "batched_physics_1thread_cpu_steps_per_s": one_cpu,
+        "single_physics_steps_per_s": median("single"),
+        "batched_physics_steps_per_s": {str(b): median(f"batched {b}") for b in sizes},
+        "raw_mj_step_per_s": {str(b): median(f"raw {b}") for b in sizes},
+        "single_physics_cpu_steps_per_s": median("single", cpus),
+        "batched_physics_cpu_steps_per_s": {str(b): median(f"batched {b}", cpus) for b in sizes},
+        "raw_mj_step_cpu_per_s": {str(b): median(f"raw {b}", cpus) for b in sizes},
+        "batched_physics_1thread_steps_per_s": {str(b): median(f"1thread {b}") for b in sizes},
+        "batched_physics_1thread_cpu_steps_per_s": {
+            str(b): median(f"1thread {b}", cpus) for b in sizes
+        },
     }
 
 
@@ -292,12 +337,15 @@ def print_sweep(result: dict) -> None:
     print(f"parallel efficiency (t1 / (2·t2))      {result['sweep_parallel_efficiency']:.2f}")
 
 
-SECTIONS: dict[str, tuple[Callable[[float], dict], Callable[[dict], None]]] = {
-    "vector_grid": (lambda seconds: bench_vector_grid(seconds), print_vector_grid),
-    "batched_physics": (lambda seconds: bench_batched_physics(seconds), print_batched_physics),
-    "sweep": (bench_sweep, print_sweep),
+SECTIONS: dict[str, tuple[Callable[[float, int], dict], Callable[[dict], None]]] = {
+    "vector_grid": (lambda seconds, rounds: bench_vector_grid(seconds), print_vector_grid),
+    "batched_physics": (
+        lambda seconds, rounds: bench_batched_physics(seconds, rounds=rounds),
+        print_batched_physics,
+    ),
+    "sweep": (lambda seconds, rounds: bench_sweep(seconds), print_sweep),
 }
-"""Section name -> (run returning figures, print of those figures)."""
+"""Section name -> (run(seconds, rounds) returning figures, print of those figures)."""
 
 
 def main() -> None:
@@ -306,11 +354,16 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=1.0, help="time per measurement")
     parser.add_argument("--json", default=None, help="write the merged figures to this file")
     parser.add_argument("--sections", nargs="+", choices=sorted(SECTIONS), default=list(SECTIONS))
+    parser.add_argument(
+        "--rounds", type=int, default=ROUNDS, help="interleaved rounds of batched_physics"
+    )
     args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error("--rounds must be >= 1")
     result: dict = {"load_average_1m": os.getloadavg()[0], "cpu_count": os.cpu_count()}
     for name in args.sections:
         run, show = SECTIONS[name]
-        figures = run(args.seconds)
+        figures = run(args.seconds, args.rounds)
         show(figures)
         result.update(figures)
     print(

@@ -77,11 +77,11 @@ from dronenav_mj.sim.scene import cell_centre, flight_altitude, voxel_boxes
 DEFAULT_WORLDS_PER_MODEL = 8
 """mj_step's cost per drone grows with the worlds in a model (site transmissions are O(nu·nv)),
 so copies are spread over several models of at most this many worlds (fastest at 4–8)."""
-MIN_LANE_COPIES = 16
-"""By default a second thread (lane) takes over only from this many copies a lane: each lane
-pays the tick's fixed array costs itself, which below this outweigh half of the physics steps
-(at 6db366d, which split each tick's mj_step over two threads, B = 8 ran 0.58× a single env on
-two threads and 0.86× on one, idle)."""
+MIN_LANE_COPIES = 4
+"""By default a second thread (lane) takes over only from this many copies a lane. With the ticks
+compiled a lane's fixed cost per tick is a few loop iterations, not the numpy passes that once
+made two lanes lose below 16 copies each (at 6db366d B = 8 ran 0.58x a single env on two threads
+and 0.86x on one, idle), so B = 8 flies on two lanes of 4 copies."""
 
 STEP_KEYS: dict[str, Any] = {
     "is_success": np.bool_,
