@@ -275,9 +275,11 @@ class MujocoFrames:
         shadows: bool = False,
         reflections: bool = False,
         samples: int | None = 0,
+        skybox: bool = True,
     ) -> None:
         """`samples`: multisample anti-aliasing, off by default (it costs ~3× on llvmpipe);
-        None uses the model's visual/quality offsamples."""
+        None uses the model's visual/quality offsamples. `skybox=False` leaves the sky black
+        (on llvmpipe the skybox costs about a fifth of a frame)."""
         mujoco = import_mujoco()
 
         for name, value in (("width", width), ("height", height)):
@@ -286,6 +288,7 @@ class MujocoFrames:
         self.model, self.data = model, data
         self.width, self.height = int(width), int(height)
         self.shadows, self.reflections = bool(shadows), bool(reflections)
+        self.skybox = bool(skybox)
         self.camera = self._camera_id(camera)
         self.camera_name = camera
         # The GL context's offscreen buffer is sized from model.vis when it is made; one of
@@ -369,6 +372,7 @@ class MujocoFrames:
         )
         scene.flags[self._mjtRndFlag.mjRND_SHADOW] = self.shadows
         scene.flags[self._mjtRndFlag.mjRND_REFLECTION] = self.reflections
+        scene.flags[self._mjtRndFlag.mjRND_SKYBOX] = self.skybox
         if len(trail) > 1:
             self._draw_trail(scene, trail)
         return scene

@@ -44,6 +44,10 @@ TRAIL_STEP = 0.02
 """A new trail point every this many metres flown."""
 HOLD_SECONDS = 0.5
 """How long a video holds an episode's last frame, its outcome shown."""
+RECORD_SKYBOX = False
+"""Physics videos leave the sky black: on llvmpipe the skybox costs about a fifth of a frame."""
+X264_PRESET = "veryfast"
+"""libx264's speed preset for MP4 files."""
 
 
 class TickSampler:
@@ -120,7 +124,7 @@ class VideoWriter:
                     pixelformat="yuv420p",
                     macro_block_size=2,
                     ffmpeg_log_level="error",
-                    output_params=["-preset", "veryfast"],
+                    output_params=["-preset", X264_PRESET],
                 )
             except BaseException:
                 self.tmp.unlink(missing_ok=True)
@@ -388,7 +392,9 @@ class _PhysicsView:
         self.base, self.film = env.unwrapped, film
         if not hasattr(self.base, "on_tick"):
             raise ValueError("this physics env offers no per-tick hook to sample frames from")
-        self.stream = FrameStream(self.base.model, self.base.data, width, height, camera)
+        self.stream = FrameStream(
+            self.base.model, self.base.data, width, height, camera, skybox=RECORD_SKYBOX
+        )
         self._queued = False
         self.sampler = TickSampler(self.base.data, fps, self._sample)
         self._previous = self.base.on_tick

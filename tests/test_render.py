@@ -201,6 +201,19 @@ def test_shadows_are_off_by_default_and_can_be_turned_on(quad):
     assert not np.array_equal(a, b)
 
 
+def test_without_the_skybox_the_sky_is_black_and_the_world_the_same(quad):
+    """Physics videos record without the skybox (video.RECORD_SKYBOX): only the sky changes."""
+    quad.reset(seed=0)
+    sky = MujocoFrames(quad.model, quad.data, 160, 120, "overview")
+    plain = MujocoFrames(quad.model, quad.data, 160, 120, "overview", skybox=False)
+    a, b = sky.render(), plain.render()
+    sky.close()
+    plain.close()
+    black = (b == 0).all(axis=2)
+    assert black[0].all() and not (a[0] == 0).all(axis=1).all()  # the top row is sky
+    assert 0.05 < black.mean() < 0.9 and np.array_equal(a[~black], b[~black])
+
+
 def test_unknown_camera_names_the_cameras(quad):
     with pytest.raises(ValueError, match="overview"):
         MujocoFrames(quad.model, quad.data, 64, 48, "nope")
