@@ -139,6 +139,7 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     ks = [int(k) for k in args.ks.split(",")]
 
+    single(2, 0)  # warm-up: torch's lazy imports and MKL's setup, once per process, untimed
     steps, wall = single(args.episodes, args.learning_starts)
     base = steps / wall
     print(f"load {os.getloadavg()[0]:.1f}, torch threads {args.threads}")

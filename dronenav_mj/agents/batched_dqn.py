@@ -23,7 +23,7 @@ import torch
 import torch.nn.functional as F
 
 from dronenav_mj.agents.base import EnvSpec
-from dronenav_mj.agents.dqn import DQNAgent, DQNConfig, QNetwork, td_target
+from dronenav_mj.agents.dqn import DQNAgent, DQNConfig, QNetwork
 from dronenav_mj.agents.lane_random import LaneIntegers
 from dronenav_mj.agents.replay import (
     NStepAccumulator,
@@ -47,11 +47,22 @@ def lockstep_problem(config: DQNConfig) -> str | None:
     return None
 
 
-def _linear(x: torch.Tensor, w: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+Layer = tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
+"""A stacked linear layer: weight (K, out, in), its transpose view, bias (K, out), bias (K, 1, out)."""
+
+
+def _layers(params: list[torch.Tensor]) -> list[Layer]:
+    """Weight/bias pairs of a stacked network with the views its forward pass takes (they
+    stay valid: the weights are only ever updated in place)."""
+    return [(w, w.transpose(1, 2), b, b.unsqueeze(1)) for w, b in zip(params[::2], params[1::2])]
+
+
+def _linear(x: torch.Tensor, layer: Layer) -> torch.Tensor:
     """x·wᵀ + b for stacked x (K, B, in), w (K, out, in), b (K, out), as F.linear per lane."""
+    w, wt, b, b1 = layer
     if w.shape[1] == 1:  # one-unit layers (the dueling value): bmm rounds them unlike mm
         return torch.stack([F.linear(x[j], w[j], b[j]) for j in range(len(w))])
-    return torch.baddbmm(b.unsqueeze(1), x, w.transpose(1, 2))
+    return torch.baddbmm(b1, x, wt)
 
 
 def _linear_backward(
@@ -108,6 +119,7 @@ class BatchedDQN:
         ]
         self._set_params(stacked)
         self.target = [p.clone() for p in stacked]
+        self._target = _layers(self.target)
         self._adam_step = torch.zeros((), dtype=torch.float32)
         """Adam's step count, one for all lanes (they update together)."""
         self.steps = 0
@@ -126,6 +138,7 @@ class BatchedDQN:
         Adam moments, stacked the same way (zeros when None)."""
         self.data = stacked
         self._np = [d.numpy() for d in stacked]
+        self._online = _layers(stacked)
         self._lane_split = [d[0].numel() % ADAM_BLOCK != 0 for d in stacked]
         if moments is None:
             moments = [[torch.zeros_like(d) for d in stacked] for _ in range(2)]
@@ -163,7 +176,7 @@ class BatchedDQN:
         )
 
     def _forward(
-        self, params: list[torch.Tensor], x: torch.Tensor, keep: list[torch.Tensor] | None = None
+        self, layers: list[Layer], x: torch.Tensor, keep: list[torch.Tensor] | None = None
     ) -> torch.Tensor:
         """Q-values (K, B, A) of observations (K, B, obs_dim), as QNetwork.forward per lane;
         `keep` collects what the backward pass needs (the layer inputs, the dueling streams)."""
@@ -171,14 +184,14 @@ class BatchedDQN:
         for i in range(self._n_hidden):
             if keep is not None:
                 keep.append(h)
-            h = _linear(h, params[2 * i], params[2 * i + 1]).relu_()
+            h = _linear(h, layers[i]).relu_()
         if keep is not None:
             keep.append(h)
-        head = params[2 * self._n_hidden :]
+        head = layers[self._n_hidden :]
         if not self.config.dueling:
-            return _linear(h, head[0], head[1])
-        value = _linear(h, head[0], head[1])
-        adv = _linear(h, head[2], head[3])
+            return _linear(h, head[0])
+        value = _linear(h, head[0])
+        adv = _linear(h, head[1])
         return value + (adv - adv.mean(dim=2, keepdim=True))
 
     def _backward(
@@ -220,6 +233,9 @@ class BatchedDQN:
         self.r_rewards = np.zeros((cap, k), dtype=np.float32)
         self.r_dones = np.zeros((cap, k), dtype=np.float32)
         self.r_discounts = np.zeros((cap, k), dtype=np.float32)
+        self.r_boot = np.zeros((cap, k), dtype=np.float32)
+        """discount·(1 − done) of each transition, the TD target's factor (1-step path)."""
+        self._gamma = np.float32(cfg.gamma)
         self._columns = k
         self._rows = np.arange(k)
         """Column of the replay arrays of each current lane (those of dropped lanes stay unused)."""
@@ -252,8 +268,7 @@ class BatchedDQN:
             self.r_actions[pos, rows] = actions
             self.r_rewards[pos, rows] = rewards
             self.r_next[pos, rows] = next_obs
-            self.r_dones[pos, rows] = terminated
-            self.r_discounts[pos, rows] = cfg.gamma
+            self.r_boot[pos, rows] = self._gamma * (1 - np.asarray(terminated, dtype=np.float32))
             nxt, size = (pos + 1) % cfg.buffer_size, min(self.buffers[0].size + 1, cfg.buffer_size)
             for buf in self.buffers:
                 buf.pos, buf.size = nxt, size
@@ -278,18 +293,26 @@ class BatchedDQN:
         if cfg.per:
             beta = self.beta
             batches = [buf.sample(b, beta) for buf in self.buffers]  # type: ignore[call-arg]
-            return tuple(np.stack(field) for field in zip(*batches))
+            obs, actions, rewards, next_obs, dones, discounts, idx, weights = (
+                np.stack(field) for field in zip(*batches)
+            )
+            return obs, actions, rewards, next_obs, discounts * (1 - dones), idx, weights
         sizes = [buf.size for buf in self.buffers]  # n-step windows fill lanes unevenly
         idx = self.lane_ints.below(sizes[0] if self.config.n_step == 1 else np.array(sizes), b)
         flat = idx * self._columns + self._rows[:, None]
         dim = self.spec.obs_dim
+        if cfg.n_step == 1:
+            boot = self.r_boot.reshape(-1).take(flat)
+        else:
+            boot = self.r_discounts.reshape(-1).take(flat) * (
+                1 - self.r_dones.reshape(-1).take(flat)
+            )
         return (
             self.r_obs.reshape(-1, dim).take(flat, axis=0),
             self.r_actions.reshape(-1).take(flat),
             self.r_rewards.reshape(-1).take(flat),
             self.r_next.reshape(-1, dim).take(flat, axis=0),
-            self.r_dones.reshape(-1).take(flat),
-            self.r_discounts.reshape(-1).take(flat),
+            boot,
             idx,
             None,
         )
@@ -354,20 +377,17 @@ class BatchedDQN:
 
     def _learn(self) -> None:
         cfg = self.config
-        obs, actions, rewards, next_obs, dones, discounts, idx, weights = self._sample()
+        obs, actions, rewards, next_obs, boot, idx, weights = self._sample()
         next_t = torch.from_numpy(next_obs)
-        params = self.data
-        q_next = self._forward(self.target, next_t)
-        online_next = self._forward(params, next_t) if cfg.double else None
-        target = td_target(
-            q_next.view(-1, q_next.shape[2]),
-            torch.from_numpy(rewards).view(-1),
-            torch.from_numpy(discounts).view(-1),
-            torch.from_numpy(dones).view(-1),
-            None if online_next is None else online_next.view(-1, online_next.shape[2]),
-        ).view(q_next.shape[:2])
+        q_next = self._forward(self._target, next_t)
+        if cfg.double:  # td_target's formula, the products in numpy (float32, the same bits)
+            best = self._forward(self._online, next_t).argmax(dim=2, keepdim=True)
+            next_value = q_next.gather(2, best).squeeze(2)
+        else:
+            next_value = q_next.max(dim=2).values
+        target = torch.from_numpy(rewards + boot * next_value.numpy())
         keep: list[torch.Tensor] = []
-        q_all = self._forward(params, torch.from_numpy(obs), keep)
+        q_all = self._forward(self._online, torch.from_numpy(obs), keep)
         index = torch.from_numpy(actions).unsqueeze(2)
         q = q_all.gather(2, index).squeeze(2)
         loss_fn = F.mse_loss if cfg.loss == "mse" else F.smooth_l1_loss
@@ -384,7 +404,7 @@ class BatchedDQN:
         else:
             grad_q = torch.ops.aten.smooth_l1_loss_backward(grad, q, target, 0, 1.0)
         grad_all = torch.zeros_like(q_all).scatter_add_(2, index, grad_q.unsqueeze(2))
-        grads = self._backward(params, keep, grad_all)
+        grads = self._backward(self.data, keep, grad_all)
         if cfg.max_grad_norm > 0:
             self._clip(grads)
         self._adam(grads)
@@ -407,8 +427,8 @@ class BatchedDQN:
         """clip_grad_norm_ of each lane on its own gradients (norm of the per-tensor norms)."""
         k = self.k
         norms = torch.stack([torch.linalg.vector_norm(g.view(k, -1), dim=1) for g in grads], 1)
-        total = torch.linalg.vector_norm(norms, dim=1)
-        coef = torch.clamp(self.config.max_grad_norm / (total + 1e-6), max=1.0)
+        total = torch.linalg.vector_norm(norms, dim=1).numpy()  # float32 math as torch does it
+        coef = torch.from_numpy(np.minimum(self.config.max_grad_norm / (total + 1e-6), 1.0))
         for g in grads:
             g.mul_(coef.view(k, *([1] * (g.dim() - 1))))
 
@@ -450,6 +470,7 @@ class BatchedDQN:
         lanes = np.asarray(lanes, dtype=np.int64)
         sel = torch.from_numpy(lanes)
         self.target = [t.index_select(0, sel) for t in self.target]
+        self._target = _layers(self.target)
         moments = [[m.index_select(0, sel) for m in ms] for ms in (self._exp_avg, self._exp_avg_sq)]
         self._set_params([d.index_select(0, sel) for d in self.data], moments)
         self.seeds = [self.seeds[j] for j in lanes]

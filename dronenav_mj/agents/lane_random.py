@@ -60,6 +60,10 @@ class LaneIntegers:
         """(K, count) int64: row j is lane j's `integers(0, n_j, size=count)` (n: one bound
         for all lanes or one per lane)."""
         k = len(self.bitgens)
+        if np.ndim(n) == 0 and 1 < n < 2**32 and count % 2 == 0 and count and k:
+            fast = self._below_even(int(n), count)
+            if fast is not None:
+                return fast
         bound = np.broadcast_to(np.asarray(n, dtype=np.int64), (k,))
         if (bound < 1).any() or (bound >= 2**32).any():
             raise ValueError(f"LaneIntegers draws below n in [1, 2**32), got {n}")
@@ -96,6 +100,33 @@ class LaneIntegers:
         for j in np.flatnonzero(rejected):
             stream = halves[j, first[j] : 1 + 2 * int(words[j])]
             out[j] = self._redraw(j, int(bound[j]), stream, count)
+        return out
+
+    def _below_even(self, n: int, count: int) -> np.ndarray | None:
+        """below() for one bound and an even count when every lane holds a spare half or none
+        does (the common case): whole words, few copies; None (nothing drawn) otherwise."""
+        has = self.has_half
+        spare = bool(has.all())
+        if spare != bool(has.any()):
+            return None
+        width = count // 2
+        raw = np.empty((len(self.bitgens), width), dtype=np.uint64)
+        for j, b in enumerate(self.bitgens):
+            raw[j] = b.random_raw(width)
+        halves = raw.view(np.uint32)  # little-endian: low, high, low, high, ...
+        if spare:
+            stream = np.empty((len(raw), count + 1), dtype=np.uint32)
+            stream[:, 0] = self.half
+            stream[:, 1:] = halves
+            u = stream[:, :count]
+            self.half = halves[:, -1].astype(np.uint64)
+        else:
+            stream = u = halves
+        out = ((u.astype(np.uint64) * np.uint64(n)) >> _SHIFT).astype(np.int64)
+        threshold = (2**32 - n) % n
+        if threshold:
+            for j in np.flatnonzero((u * np.uint32(n) < threshold).any(axis=1)):
+                out[j] = self._redraw(int(j), n, stream[j], count)
         return out
 
     def _redraw(self, j: int, n: int, stream: np.ndarray, count: int) -> np.ndarray:
