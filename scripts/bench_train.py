@@ -77,24 +77,36 @@ def lockstep(
     if phases:
         timer.wrap(learner, "act", "act (greedy + ε draws)")
         timer.wrap(learner, "_store", "replay store")
-        timer.wrap(learner, "_sample", "replay sample")
         timer.wrap(learner, "_learn", "update (all of it)")
+        timer.wrap(learner, "_sample", "  of it: replay sample")
+        timer.wrap(learner, "_forward", "  of it: forward passes")
+        timer.wrap(learner, "_backward", "  of it: backward pass")
         timer.wrap(learner, "_clip", "  of it: per-run clipping")
-        originals["adam"] = timer.wrap(torch.optim.Adam, "step", "  of it: fused Adam")
+        timer.wrap(learner, "_adam", "  of it: fused Adam")
         originals["env"] = timer.wrap(LaneEnvs, "step", "env step")
     t0 = time.perf_counter()
     try:
         rows, _ = fit_lockstep(cfgs, learner)
     finally:
         if phases:
-            torch.optim.Adam.step = originals["adam"]
             LaneEnvs.step = originals["env"]
     wall = time.perf_counter() - t0
     return sum(r[-1]["env_steps"] for r in rows), wall, dict(timer.total), learner.updates
 
 
-def update_only(ks: list[int], reps: int = 5, calls: int = 50) -> dict[str, float]:
-    """Median µs of one DQN update (single DQNAgent vs BatchedDQN at each K), interleaved."""
+UPDATE_PHASES = {
+    "_sample": "sample",
+    "_forward": "forward",
+    "_backward": "backward",
+    "_clip": "clip",
+    "_adam": "adam",
+}
+"""BatchedDQN methods an update is made of, timed one by one in the overhead study."""
+
+
+def update_only(ks: list[int], reps: int = 5, calls: int = 50) -> dict[str, dict[str, float]]:
+    """Median µs of one DQN update (single DQNAgent vs BatchedDQN at each K), interleaved,
+    and for BatchedDQN the µs of each of its phases (the rest: TD target, loss, bookkeeping)."""
     import numpy as np
 
     from dronenav_mj.agents.batched_dqn import BatchedDQN
@@ -114,10 +126,14 @@ def update_only(ks: list[int], reps: int = 5, calls: int = 50) -> dict[str, floa
     fill(
         lambda o, a, r, n, d: one.observe(o[0], int(a[0]), float(r[0]), n[0], bool(d[0]), False), 1
     )
-    learners = {"single": one}
+    learners: dict[str, Any] = {"single": one}
+    timers = {}
     for k in ks:
-        learners[str(k)] = BatchedDQN([spec] * k, cfg, list(range(k)))
-        fill(lambda o, a, r, n, d, b=learners[str(k)]: b.observe(o, a, r, n, d, d & False), k)
+        learners[str(k)] = learner = BatchedDQN([spec] * k, cfg, list(range(k)))
+        fill(lambda o, a, r, n, d, b=learner: b.observe(o, a, r, n, d, d & False), k)
+        timers[str(k)] = timer = _Timer()
+        for method, label in UPDATE_PHASES.items():
+            timer.wrap(learner, method, label)
     times: dict[str, list[float]] = defaultdict(list)
     for _ in range(reps):
         for name, learner in learners.items():
@@ -125,7 +141,30 @@ def update_only(ks: list[int], reps: int = 5, calls: int = 50) -> dict[str, floa
             for _ in range(calls):
                 learner._learn()
             times[name].append((time.perf_counter() - t0) / calls * 1e6)
-    return {name: float(np.median(v)) for name, v in times.items()}
+    out = {}
+    for name, v in times.items():
+        row = {"update": float(np.median(v))}
+        if name in timers:
+            n_calls = reps * calls
+            for label in UPDATE_PHASES.values():
+                row[label] = timers[name].total[label] / n_calls * 1e6
+            row["rest"] = float(np.mean(v)) - sum(row[lb] for lb in UPDATE_PHASES.values())
+        out[name] = row
+    return out
+
+
+def print_update_study(study: dict[str, dict[str, dict[str, float]]]) -> None:
+    """The DQN update overhead study: µs of one update and of its phases, per thread count."""
+    labels = ["sample", "forward", "backward", "clip", "adam", "rest"]
+    print("\nDQN update overhead study: µs per update (median) and per phase (mean)")
+    print(f"{'threads':>7} {'learner':>8} {'update':>8} " + " ".join(f"{lb:>8}" for lb in labels))
+    for threads, rows in study.items():
+        single_us = rows["single"]["update"]
+        for name, row in rows.items():
+            k = 1 if name == "single" else int(name)
+            cells = " ".join(f"{row[lb]:>8.0f}" if lb in row else f"{'':>8}" for lb in labels)
+            gain = k * single_us / row["update"]
+            print(f"{threads:>7} {name:>8} {row['update']:>8.0f} {cells}  ({gain:.2f}x single)")
 
 
 def main() -> None:
@@ -174,6 +213,9 @@ def main() -> None:
     result["phases_s"] = {}
     for k, (wall_k, updates, phases) in phase_rows.items():
         print(f"K={k}: wall {wall_k:.2f} s, {updates} updates")
+        if "update (all of it)" in phases:  # no update in a very short run
+            parts = sum(s for label, s in phases.items() if label.startswith("  of it"))
+            phases["  of it: the rest (TD, loss)"] = phases["update (all of it)"] - parts
         for label, seconds in phases.items():
             per = f" [{seconds / updates * 1e6:.0f} µs/update]" if updates else ""
             print(f"  {label:<28} {seconds:>7.2f}{per}")
@@ -185,12 +227,14 @@ def main() -> None:
         f"\nK={big} without gradient clipping: {steps_nc / wall_nc:.0f} steps/s "
         f"({steps_nc / wall_nc / result['lockstep_steps_per_s'][str(big)]:.2f}x with clipping)"
     )
-    us = update_only(ks)
-    result["update_us"] = us
-    print("\none update (forward, target, backward, clipping, fused Adam), median µs:")
-    for name, value in us.items():
-        k = 1 if name == "single" else int(name)
-        print(f"  {name:>6}: {value:>8.0f} µs  ({k * us['single'] / value:.2f}x single per run)")
+    study = {}
+    for threads in sorted({1, args.threads}):
+        torch.set_num_threads(threads)
+        study[str(threads)] = update_only(ks)
+    torch.set_num_threads(args.threads)
+    result["update_us"] = {name: row["update"] for name, row in study[str(args.threads)].items()}
+    result["update_study_us"] = study
+    print_update_study(study)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(result, fh, indent=2)

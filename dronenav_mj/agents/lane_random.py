@@ -61,9 +61,7 @@ class LaneIntegers:
         for all lanes or one per lane)."""
         k = len(self.bitgens)
         if np.ndim(n) == 0 and 1 < n < 2**32 and count % 2 == 0 and count and k:
-            fast = self._below_even(int(n), count)
-            if fast is not None:
-                return fast
+            return self._below_even(int(n), count)
         bound = np.broadcast_to(np.asarray(n, dtype=np.int64), (k,))
         if (bound < 1).any() or (bound >= 2**32).any():
             raise ValueError(f"LaneIntegers draws below n in [1, 2**32), got {n}")
@@ -102,31 +100,29 @@ class LaneIntegers:
             out[j] = self._redraw(j, int(bound[j]), stream, count)
         return out
 
-    def _below_even(self, n: int, count: int) -> np.ndarray | None:
-        """below() for one bound and an even count when every lane holds a spare half or none
-        does (the common case): whole words, few copies; None (nothing drawn) otherwise."""
+    def _below_even(self, n: int, count: int) -> np.ndarray:
+        """below() for one bound and an even count (the replay's draws): every lane takes
+        count / 2 whole words, and a lane holding a spare half starts with it and keeps the
+        high half of its last word as the new spare."""
         has = self.has_half
-        spare = bool(has.all())
-        if spare != bool(has.any()):
-            return None
         width = count // 2
         raw = np.empty((len(self.bitgens), width), dtype=np.uint64)
         for j, b in enumerate(self.bitgens):
             raw[j] = b.random_raw(width)
         halves = raw.view(np.uint32)  # little-endian: low, high, low, high, ...
-        if spare:
-            stream = np.empty((len(raw), count + 1), dtype=np.uint32)
-            stream[:, 0] = self.half
-            stream[:, 1:] = halves
-            u = stream[:, :count]
-            self.half = halves[:, -1].astype(np.uint64)
-        else:
-            stream = u = halves
+        u = halves
+        old = self.half
+        if has.any():
+            u = halves.copy()
+            u[has, 1:] = halves[has, :-1]
+            u[has, 0] = old[has]
+            self.half = np.where(has, halves[:, -1], old).astype(np.uint64)
         out = ((u.astype(np.uint64) * np.uint64(n)) >> _SHIFT).astype(np.int64)
         threshold = (2**32 - n) % n
         if threshold:
             for j in np.flatnonzero((u * np.uint32(n) < threshold).any(axis=1)):
-                out[j] = self._redraw(int(j), n, stream[j], count)
+                stream = np.concatenate([old[j : j + 1], halves[j]]) if has[j] else halves[j]
+                out[j] = self._redraw(int(j), n, stream, count)
         return out
 
     def _redraw(self, j: int, n: int, stream: np.ndarray, count: int) -> np.ndarray:
