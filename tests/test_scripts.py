@@ -33,6 +33,8 @@ CASES = {
         "5",
     ],
     "bench_train.py": ["--episodes", "2", "--ks", "1,10,30", "--threads", "1"],
+    "stochastic_pilot.py": ["--algo", "dqn", "--setting", "slip0.1", "--seeds", "2"]
+    + ["--episodes", "4", "--at", "2,4"],
 }
 
 
@@ -53,5 +55,9 @@ def test_script_runs_and_writes_json(tmp_path: Path, script: str) -> None:
         assert set(figures["lockstep_steps_per_s"]) == {"1", "10", "30"}
         assert figures["speedup_k30"] > 0 and figures["single_steps_per_s"] > 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["figures.json"]
+    if script == "stochastic_pilot.py":  # each seed evaluated at episodes 2 and 4
+        assert sorted((e["trial"], e["episode"]) for e in figures["evals"]) == [
+            (f"sto-slip0.1-dqn-s{s}", e) for s in (0, 1) for e in (2, 4)
+        ]
     if script == "robustness.py":  # {condition: figures} of the A* oracle
         assert list(figures) == ["nominal"] and figures["nominal"]["success"] == 1.0

@@ -33,6 +33,7 @@ def test_the_section_runs_every_algorithm_on_equal_terms():
     spec = PROFILES["full"].stochastic
     assert build_trials(PROFILES["stochastic"]) == trials
     assert len(trials) == len(spec.algos) * len(spec.settings) * spec.seeds == 280
+    assert (spec.episodes, spec.eval_every) == (PROFILES["full"].episodes, 50) == (2000, 50)
     assert {(t.run["episodes"], t.run["obs_mode"], t.eval_every) for t in trials} == {
         (spec.episodes, "relative", spec.eval_every)
     }

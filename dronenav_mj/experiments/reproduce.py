@@ -72,9 +72,10 @@ class Profile:
 
 
 STOCHASTIC = StochasticSpec(
-    seeds=10, episodes=500, eval_every=25, eval_episodes=20, physics_episodes=5, max_steps=100
+    seeds=10, episodes=2000, eval_every=50, eval_episodes=20, physics_episodes=5, max_steps=100
 )
-"""The stochastic section of `--profile stochastic` and `--full`."""
+"""The stochastic section of `--profile stochastic` and `--full`: the full profile's budget
+(at 500 episodes no run learned; at 1,000 only Q-learning on the mover map did, README)."""
 THREE_D_SETTINGS = (Setting("detour3d", "detour3d"), Setting("random3d", "random3d:12:6:0.3:0"))
 """detour3d (8×8×4, A* 15 over a wall, Manhattan 7) and a random 12×12×6 map (seed 0)."""
 THREE_D = StochasticSpec(
