@@ -20,6 +20,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from dronenav_mj.agents.registry import agent_config
 from dronenav_mj.evaluate import agent_policy
 from dronenav_mj.experiments.runner import EvalSpec, _evaluate, _trial_config
@@ -61,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"stochastic_pilot: {exc}", file=sys.stderr)
         return 2
+    torch.set_num_threads(1)  # as reproduce's workers train
     with tempfile.TemporaryDirectory() as tmp:
         figures = run(trials, cfgs, at, Path(args.out or tmp))
     print(json.dumps({k: v for k, v in figures.items() if k != "evals"}))
