@@ -74,9 +74,12 @@ from dronenav_mj.sim.control import ControlGains
 from dronenav_mj.sim.rules import DISTURBANCES, PhysicsParams
 from dronenav_mj.sim.scene import cell_centre, flight_altitude, voxel_boxes
 
-DEFAULT_WORLDS_PER_MODEL = 8
+DEFAULT_WORLDS_PER_MODEL = 4
 """mj_step's cost per drone grows with the worlds in a model (site transmissions are O(nu·nv)),
-so copies are spread over several models of at most this many worlds (fastest at 4–8)."""
+and a model is stepped until its last copy's action ends, its finished worlds parked but
+stepped, so copies are spread over several models of at most this many worlds. With the ticks
+compiled 4 is the fastest: B = 32 on one lane, CPU time, median of 4 rounds at load 8.3–8.9,
+439k / 485k / 429k physics steps/s at 2 / 4 / 8 worlds a model."""
 MIN_LANE_COPIES = 4
 """By default a second thread (lane) takes over only from this many copies a lane. With the ticks
 compiled a lane's fixed cost per tick is a few loop iterations, not the numpy passes that once
