@@ -14,6 +14,7 @@ from dataclasses import dataclass, fields
 from typing import Any, NamedTuple
 
 import numpy as np
+from numba import njit
 
 from dronenav_mj import mdp
 from dronenav_mj.maps import Cell, GridMap
@@ -190,9 +191,21 @@ class Pillars:
         near = self.near(start)
         if not len(near):
             return math.inf
-        dx = np.subtract.outer(np.asarray(xs), near[:, 0])
-        dy = np.subtract.outer(np.asarray(ys), near[:, 1])
-        return math.sqrt(float((dx * dx + dy * dy).min())) - self.radius
+        xs, ys = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+        return math.sqrt(min_square_distance(xs, ys, near)) - self.radius
+
+
+@njit(cache=True)
+def min_square_distance(xs: np.ndarray, ys: np.ndarray, centres: np.ndarray) -> float:
+    """min over points i and centres k of (x_i − c_k,x)² + (y_i − c_k,y)² (inf without points)."""
+    best = np.inf
+    for i in range(xs.size):
+        for k in range(centres.shape[0]):
+            dx, dy = xs[i] - centres[k, 0], ys[i] - centres[k, 1]
+            d2 = dx * dx + dy * dy
+            if d2 < best:
+                best = d2
+    return best
 
 
 class Boxes:
