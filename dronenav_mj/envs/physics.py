@@ -356,7 +356,7 @@ class QuadNavEnv(NavEnv):
         and, with an `on_tick` hook, calls it after every tick.
         """
         warnings = self._warning_numbers
-        warn_before = int(warnings.sum())
+        warn_before = sum(warnings.tolist())
         noise, gusts = rules.draw_flight(
             self.np_random, self.params, self.control_dt, self.max_ticks
         )
@@ -391,7 +391,7 @@ class QuadNavEnv(NavEnv):
         px, py, pz = q[0], q[1], q[2]
         unstable = (
             what == kernel.TILTED
-            or int(warnings.sum()) > warn_before
+            or sum(warnings.tolist()) > warn_before
             or not all(math.isfinite(value) for value in q)
         )
         mx, my, mz = state[kernel.MX : kernel.MX + 3].tolist()
