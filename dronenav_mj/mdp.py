@@ -370,6 +370,23 @@ def observation_table(
     return table
 
 
+def retarget_table(base: np.ndarray, grid: GridMap, goal: Cell, mode: str) -> np.ndarray:
+    """observation_table for `goal` from a movers-free map's table for another goal: a copy with
+    only the goal terms (paper: the distance; else the offsets) recomputed, as observe_cell does."""
+    table = base.copy()
+    n1 = grid.size - 1
+    coords = np.indices(base.shape[:-1])[::-1]  # x, y (, z) of every [.., y, x] entry
+    offsets = [g - c for g, c in zip(goal, coords)]
+    if mode == "paper":
+        span = 2 * n1 + (grid.height - 1 if grid.height else 0)
+        table[..., len(goal)] = sum(np.abs(d) for d in offsets) / span
+        return table
+    scales = [n1, n1, grid.height - 1] if grid.height else [n1, n1]
+    for i, (d, scale) in enumerate(zip(offsets, scales)):
+        table[..., len(goal) + i] = d / scale
+    return table
+
+
 def set_position(
     obs: np.ndarray,
     mode: str,
@@ -509,6 +526,8 @@ class NavTask:
         )
         self._component = sorted(self.grid.reachable_from(self.grid.start))
         self._tables: dict[Cell, np.ndarray] = {}
+        self._base: np.ndarray | None = None
+        self._checked: set[tuple[Cell, Cell]] = set()
 
     def observe(self, cell: Cell, goal: Cell, t: int) -> np.ndarray:
         """The observation of `cell` at step t (a fresh array)."""
@@ -528,9 +547,12 @@ class NavTask:
         if table is None:
             if len(self._tables) > 256:
                 self._tables.clear()
-            table = self._tables[goal] = observation_table(
-                self.grid, goal, self.obs_mode, self.patch_size
-            )
+            if self._base is None:
+                self._base = observation_table(
+                    self.grid, self.grid.goal, self.obs_mode, self.patch_size
+                )
+            table = retarget_table(self._base, self.grid, goal, self.obs_mode)
+            self._tables[goal] = table
         return table
 
     def sample_pair(
@@ -548,8 +570,9 @@ class NavTask:
         dims = self.grid.dims
         start = _as_cell(options.get("start", start), "reset option start", dims)
         goal = _as_cell(options.get("goal", goal), "reset option goal", dims)
-        if "start" in options or "goal" in options:
-            self.grid.check_pair(start, goal)
+        if ("start" in options or "goal" in options) and (start, goal) not in self._checked:
+            self.grid.check_pair(start, goal)  # a BFS: once per pair
+            self._checked.add((start, goal))
         return start, goal
 
     def _random_pair(self, rng: np.random.Generator) -> tuple[Cell, Cell]:
