@@ -387,6 +387,13 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"the paper-scale run: {_profile_text('full')}",
     )
     group.add_argument(
+        "--scaling",
+        dest="profile",
+        action="store_const",
+        const="scaling",
+        help="only the scalability section (--profile scaling, which --full includes)",
+    )
+    group.add_argument(
         "--profile",
         dest="profile",
         choices=list(PROFILES),
@@ -395,7 +402,9 @@ def build_parser() -> argparse.ArgumentParser:
         f"multi-drone section, which --full includes: {_profile_text('multi')}; multi-tiny: "
         "its smoke test; 3d: only the 3D section (Q-learning vs DQN on two 3D maps, ten seeds), "
         "which --full includes; 3d-quick: the same with 3 seeds; 3d-tiny: its "
-        "smoke test)",
+        "smoke test; scaling: only the scalability section (Q-learning vs DQN on random maps "
+        "of 10² to 48² cells, a step budget per cell), which --full includes; scaling-tiny: "
+        "its smoke test)",
     )
     from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE
 

@@ -299,8 +299,10 @@ def train_group(
     outs: list[str | Path],
     progress: bool = True,
     on_episode: LaneHook | None = None,
+    tensorboard: bool | None = None,
 ) -> list[dict[str, Any]]:
-    """Train runs in lockstep and write each one's run directory, as train_run does."""
+    """Train runs in lockstep and write each one's run directory, as train_run does
+    (`tensorboard` as there: None writes event files when TensorBoard is installed)."""
     from dronenav_mj import __version__
     from dronenav_mj.maps import load_map
 
@@ -324,7 +326,7 @@ def train_group(
             config["map_text"] = load_map(c.map, c.start, c.goal).to_text()
             config["version"] = __version__
             write_json(tmp / "config.json", config)
-        logs = [RunLog(tmp, []) for tmp in tmps]
+        logs = [RunLog(tmp, [], tensorboard) for tmp in tmps]
 
         def logged(i: int, row: dict[str, Any], agent: Any) -> None:
             if on_episode is not None:

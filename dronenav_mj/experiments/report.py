@@ -126,6 +126,10 @@ def aggregate(results: list[dict], profile: Any) -> dict[str, Any]:
         from dronenav_mj.experiments import stochastic
 
         sections["three_d"] = stochastic.aggregate(results, profile.three_d)
+    if getattr(profile, "scaling", None) is not None:
+        from dronenav_mj.experiments import scaling
+
+        sections["scaling"] = scaling.aggregate(results, profile.scaling)
     if getattr(profile, "multi", None) is not None:
         from dronenav_mj.experiments.multi import aggregate_multi
 
@@ -215,6 +219,7 @@ SECTION_NAMES = {
     "stochastic_wall_s": "the stochastic section",
     "three_d_wall_s": "the 3D section",
     "multi_wall_s": "the multi-drone section",
+    "scaling_wall_s": "the scaling section",
     "sb3_wall_s": "the SB3 reference",
 }
 """How the report names each section's timing.json key (besides the paper's `wall_s`)."""
@@ -272,6 +277,10 @@ def write_report(
         from dronenav_mj.experiments import multi
 
         lines += multi.report_lines(out, payload, video)
+    if payload.get("scaling"):
+        from dronenav_mj.experiments import scaling
+
+        lines += scaling.report_lines(out, payload, timing)
     if payload["errors"]:
         lines += ["", "## Failed trials", ""]
         lines += [f"- `{e['name']}`: {e['error']}" for e in payload["errors"]]

@@ -14,6 +14,7 @@ from typing import Any
 
 from dronenav_mj.experiments.multi import MultiSection, trial_specs
 from dronenav_mj.experiments.runner import DEFAULT_GROUP_SIZE, EvalSpec, Trial, run_trials
+from dronenav_mj.experiments.scaling import ScalingSpec
 from dronenav_mj.experiments.stochastic import Setting, StochasticSpec
 
 TIMING_HEARTBEAT_S = 60.0
@@ -69,6 +70,8 @@ class Profile:
     """The multi-drone section (experiments/multi.py; None: not run)."""
     three_d: StochasticSpec | None = None
     """The 3D section: Q-learning vs DQN on two 3D maps (the stochastic section's machinery)."""
+    scaling: ScalingSpec | None = None
+    """The scalability section: random maps of growing size (experiments/scaling.py)."""
 
 
 STOCHASTIC = StochasticSpec(
@@ -110,6 +113,12 @@ MULTI_TINY = MultiSection(
     max_episode_steps=30,
 )
 """A seconds-long multi-drone section with real training (`--profile multi-tiny`, the tests)."""
+SCALING = ScalingSpec()
+"""The scalability section of `--profile scaling` (`--scaling`) and `--full`."""
+SCALING_TINY = ScalingSpec(
+    sizes=(5, 6), seeds=2, steps_per_cell=40, evaluations=10, heldout=3, curve_pairs=2
+)
+"""A seconds-long scalability section with real training (`--profile scaling-tiny`, the tests)."""
 _SECTION_ONLY = dict(
     heldout=0,
     other_maps=(),
@@ -173,6 +182,7 @@ PROFILES = {
         stochastic=STOCHASTIC,
         multi=MULTI,
         three_d=THREE_D,
+        scaling=SCALING,
     ),
     "stochastic": Profile(
         name="stochastic",
@@ -203,6 +213,17 @@ PROFILES = {
             **_SECTION_ONLY,  # type: ignore[arg-type]
         )
         for name, spec in (("3d", THREE_D), ("3d-quick", THREE_D_QUICK), ("3d-tiny", THREE_D_TINY))
+    },
+    **{
+        name: Profile(
+            name=name,
+            seeds=spec.seeds,
+            episodes=spec.budget(max(spec.sizes)),
+            eval_every=0,
+            scaling=spec,
+            **_SECTION_ONLY,  # type: ignore[arg-type]
+        )
+        for name, spec in (("scaling", SCALING), ("scaling-tiny", SCALING_TINY))
     },
 }
 
@@ -257,6 +278,10 @@ def build_trials(profile: Profile, with_algos: tuple[str, ...] = ()) -> list[Tri
         trials += [Trial(name, run, tags=tags) for name, run, tags in trial_specs(profile.multi)]
     if profile.three_d is not None:
         trials += stochastic.build_trials(profile.three_d)
+    if profile.scaling is not None:
+        from dronenav_mj.experiments import scaling
+
+        trials += scaling.build_trials(profile.scaling)
     return trials
 
 
@@ -481,17 +506,23 @@ def _is_sb3(trial: Trial) -> bool:
     return trial.run.get("algo") == "sb3-dqn"
 
 
-SECTIONS = ("paper", "stochastic", "3d", "multi", "sb3")
+SECTIONS = ("paper", "stochastic", "3d", "multi", "scaling", "sb3")
 """The parts of a reproduction (`--sections`), in the order an invocation runs them."""
 SECTION_WALL = {
     "paper": "wall_s",
     "stochastic": "stochastic_wall_s",
     "3d": "three_d_wall_s",
     "multi": "multi_wall_s",
+    "scaling": "scaling_wall_s",
     "sb3": "sb3_wall_s",
 }
 """timing.json's key for each section's wall time (`wall_s`: the paper's protocol, no SB3)."""
-_GROUP_SECTION = {"stochastic": "stochastic", "three_d": "3d", "multi": "multi"}
+_GROUP_SECTION = {
+    "stochastic": "stochastic",
+    "three_d": "3d",
+    "multi": "multi",
+    "scaling": "scaling",
+}
 
 
 def section_of(trial: Trial) -> str:
@@ -508,6 +539,7 @@ def profile_sections(profile: Profile) -> tuple[str, ...]:
         "stochastic": profile.stochastic is not None,
         "3d": profile.three_d is not None,
         "multi": profile.multi is not None,
+        "scaling": profile.scaling is not None,
         "sb3": profile.sb3,
     }
     return tuple(s for s in SECTIONS if present[s])
@@ -536,6 +568,7 @@ def with_sections(profile: Profile, sections: Sequence[str]) -> Profile:
         stochastic=profile.stochastic if "stochastic" in chosen else None,
         three_d=profile.three_d if "3d" in chosen else None,
         multi=profile.multi if "multi" in chosen else None,
+        scaling=profile.scaling if "scaling" in chosen else None,
     )
 
 

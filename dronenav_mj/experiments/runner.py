@@ -46,6 +46,12 @@ class Trial:
     eval_every: int = 0
     curve_pairs: list[list[list[int]]] | None = None
     tags: dict[str, Any] = field(default_factory=dict)
+    eval_every_steps: int = 0
+    """Env steps between the curve's greedy evaluations instead of `eval_every` episodes (one
+    after each episode that crosses a multiple; 0: by episodes)."""
+    tensorboard: bool | None = None
+    """TensorBoard event files of the run (None: when installed; metrics.csv holds the same
+    scalars, and a run of many short episodes spends much of its time writing them)."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict."""
@@ -108,7 +114,12 @@ def _train_and_evaluate(trial: Trial, run_dir: Path) -> dict[str, Any]:
         )
     else:
         policy_factory, summary, curve = _train_ours(
-            cfg, run_dir, trial.eval_every, trial.curve_pairs
+            cfg,
+            run_dir,
+            trial.eval_every,
+            trial.curve_pairs,
+            trial.eval_every_steps,
+            trial.tensorboard,
         )
     return _evaluated(trial, cfg, policy_factory, summary, curve)
 
@@ -141,21 +152,27 @@ def _evaluated(
 
 
 def _greedy_hook(
-    cfg: Any, eval_every: int, curve_pairs: list | None
+    cfg: Any, eval_every: int, curve_pairs: list | None, every_steps: int = 0
 ) -> tuple[Callable[[dict[str, Any], Any], None] | None, Callable[[], None]]:
-    """(hook, close): every `eval_every` episodes the hook evaluates the agent greedily on a
+    """(hook, close): every `eval_every` episodes (or, with `every_steps`, after each episode
+    that crosses a multiple of that many env steps) the hook evaluates the agent greedily on a
     separate env and logs it as the `greedy_success` metrics column."""
     from dronenav_mj.evaluate import agent_policy, evaluate
     from dronenav_mj.train import env_from_config
 
-    if not eval_every:
+    if not eval_every and not every_steps:
         return None, lambda: None
     eval_env = env_from_config(cfg, start_goal="fixed")
     pairs = [(tuple(s), tuple(g)) for s, g in curve_pairs] if curve_pairs else None
 
     def on_episode(row: dict[str, Any], agent: Any) -> None:
         row["greedy_success"] = math.nan
-        if row["episode"] % eval_every == 0:
+        steps = row["env_steps"]
+        if every_steps:
+            due = steps // every_steps > (steps - row["length"]) // every_steps
+        else:
+            due = row["episode"] % eval_every == 0
+        if due:
             if callable(agent) and not hasattr(agent, "act"):
                 agent = agent()  # a lockstep lane hands over a factory
             res = evaluate(eval_env, agent_policy(agent), len(pairs) if pairs else 1, 0, pairs)
@@ -165,13 +182,18 @@ def _greedy_hook(
 
 
 def _train_ours(
-    cfg: Any, run_dir: Path, eval_every: int, curve_pairs: list | None
+    cfg: Any,
+    run_dir: Path,
+    eval_every: int,
+    curve_pairs: list | None,
+    every_steps: int = 0,
+    tensorboard: bool | None = None,
 ) -> tuple[Callable, dict, dict]:
     """Train with train.train_run (resuming an interrupted run), with periodic greedy
     evaluation (_greedy_hook)."""
     from dronenav_mj.train import CHECKPOINT, partial_dir, train_run
 
-    on_episode, close = _greedy_hook(cfg, eval_every, curve_pairs)
+    on_episode, close = _greedy_hook(cfg, eval_every, curve_pairs, every_steps)
     try:
         if not (run_dir / "agent.pt").is_file():
             if run_dir.exists():
@@ -183,6 +205,7 @@ def _train_ours(
                 progress=False,
                 on_episode=on_episode,
                 resume=resume,
+                tensorboard=tensorboard,
             )
     finally:
         close()
@@ -275,7 +298,10 @@ def run_group(trial_dicts: list[dict[str, Any]], out_dir: str) -> list[dict[str,
         cfgs = {i: _trial_config(trials[i]) for i in todo}
         need = [i for i in todo if not (root / trials[i].name / "agent.pt").is_file()]
         hooks = {
-            i: _greedy_hook(cfgs[i], trials[i].eval_every, trials[i].curve_pairs) for i in need
+            i: _greedy_hook(
+                cfgs[i], trials[i].eval_every, trials[i].curve_pairs, trials[i].eval_every_steps
+            )
+            for i in need
         }
         try:
             for i in need:
@@ -294,6 +320,7 @@ def run_group(trial_dicts: list[dict[str, Any]], out_dir: str) -> list[dict[str,
                     [root / trials[i].name for i in need],
                     progress=False,
                     on_episode=on_episode,
+                    tensorboard=trials[need[0]].tensorboard,
                 )
         finally:
             for _, close in hooks.values():
