@@ -183,6 +183,17 @@ def _num(value: float) -> str:
     return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.3g}"
 
 
+def claim_cells(c: dict[str, Any]) -> str:
+    """A claim's `X mean | Y mean | P(X better) [95% CI] | verdict` table cells."""
+    if c.get("p_better") is None:
+        return f"– | – | – | {c['verdict']}"
+    lo, hi = c["p_better_ci"]
+    return (
+        f"{_num(c['x_mean'])} | {_num(c['y_mean'])} | "
+        f"{c['p_better']:.2f} [{lo:.2f}, {hi:.2f}] | **{c['verdict']}**"
+    )
+
+
 def _fmt_iqm(stat: dict[str, float], digits: int = 2) -> str:
     if not stat or stat.get("n", 0) == 0:
         return "–"
@@ -319,14 +330,7 @@ def _paper_lines(
     ]
     for obs, per in payload["claims"].items():
         for c in per.values():
-            if c.get("p_better") is None:
-                lines.append(f"| {c['claim']} | {obs} | – | – | – | {c['verdict']} |")
-                continue
-            lo, hi = c["p_better_ci"]
-            lines.append(
-                f"| {c['claim']} | {obs} | {_num(c['x_mean'])} | {_num(c['y_mean'])} | "
-                f"{c['p_better']:.2f} [{lo:.2f}, {hi:.2f}] | **{c['verdict']}** |"
-            )
+            lines.append(f"| {c['claim']} | {obs} | {claim_cells(c)} |")
     lines += [
         "",
         "## Generalization to unseen start/goal pairs",

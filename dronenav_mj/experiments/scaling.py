@@ -320,6 +320,8 @@ def report_lines(out: Path, payload: dict[str, Any], timing: dict[str, Any]) -> 
         for lr in learners
     )
     trials = _runs(payload["trials"])
+    from dronenav_mj.experiments.report import claim_cells
+
     lines = [
         "",
         "## Scalability: random maps of growing size",
@@ -378,14 +380,8 @@ def report_lines(out: Path, payload: dict[str, Any], timing: dict[str, Any]) -> 
         "|---|---|---|---|---|---|---|---|",
     ]
     for c in section["claims"]:
-        head = f"| {c['size']} | {c['protocol']} | {c['x']} | {c['words']} |"
-        if c.get("p_better") is None:
-            lines.append(f"{head} – | – | – | {c['verdict']} |")
-            continue
-        lo, hi = c["p_better_ci"]
         lines.append(
-            f"{head} {_num(c['x_mean'])} | {_num(c['y_mean'])} | "
-            f"{c['p_better']:.2f} [{lo:.2f}, {hi:.2f}] | **{c['verdict']}** |"
+            f"| {c['size']} | {c['protocol']} | {c['x']} | {c['words']} | {claim_cells(c)} |"
         )
     try:
         path = make_figure(payload, out / "figures" / f"{KEY}_cost.png")
@@ -393,10 +389,6 @@ def report_lines(out: Path, payload: dict[str, Any], timing: dict[str, Any]) -> 
     except Exception as exc:  # a figure is an extra: the numbers above stand without it
         lines += ["", f"(figure could not be drawn: {type(exc).__name__}: {exc})"]
     return lines
-
-
-def _num(value: float) -> str:
-    return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.3g}"
 
 
 def make_figure(payload: dict[str, Any], path: Path) -> Path | None:
