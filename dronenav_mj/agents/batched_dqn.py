@@ -429,8 +429,8 @@ class BatchedDQN:
         norms = torch.stack([torch.linalg.vector_norm(g.view(k, -1), dim=1) for g in grads], 1)
         total = torch.linalg.vector_norm(norms, dim=1).numpy()  # float32 math as torch does it
         coef = torch.from_numpy(np.minimum(self.config.max_grad_norm / (total + 1e-6), 1.0))
-        for g in grads:
-            g.mul_(coef.view(k, *([1] * (g.dim() - 1))))
+        shaped = {d: coef.view(k, *([1] * (d - 1))) for d in {g.dim() for g in grads}}
+        torch._foreach_mul_(grads, [shaped[g.dim()] for g in grads])
 
     def _sync_target(self) -> None:
         tau = self.config.tau
