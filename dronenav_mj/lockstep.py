@@ -38,6 +38,7 @@ the run's agent as it is now (an ordinary Agent; call it during the hook only)."
 
 DQN_ALGOS = ("dqn", "double-dqn", "dueling-dqn")
 TABULAR_ALGOS = ("qlearning",)
+AC_ALGOS = ("anidvn", "ac", "ac-ani", "ac-dvn")
 
 
 def _agent_config(cfg: RunConfig) -> Any:
@@ -56,6 +57,13 @@ def lockstep_problem(cfg: RunConfig) -> str | None:
         return "lockstep training gives each run one env (num_envs 1)"
     if cfg.algo in TABULAR_ALGOS:
         return None
+    if cfg.algo in AC_ALGOS:
+        return (
+            f"{cfg.algo} updates each run on its own segment, after n_steps steps or at its "
+            "episode's end, so runs update at different steps on segments of different "
+            "lengths; one batched update would need padded matmuls and masked means, which "
+            "round differently from a run alone"
+        )
     if cfg.algo not in DQN_ALGOS:
         return f"{cfg.algo} has no lockstep learner"
     from dronenav_mj.agents.batched_dqn import lockstep_problem as dqn_problem
