@@ -6,7 +6,10 @@ Every run is DQN on paper10 with the `relative` observation, the default (64, 64
 batch 64 and train_freq 1, with learning from step `--learning-starts` on (so nearly every
 step is an update). The baseline is today's single-run `fit`, measured in the same
 invocation; the lockstep figures are aggregate env steps/s over K runs (seeds 0..K-1) and
-their ratio to it. The phase table says where a lockstep step's time goes.
+their ratio to it. The phase table says where a lockstep step's time goes (with T > 1
+torch threads BatchedDQN updates its lanes in T shards at once, and an update's parts are
+summed over the shards' threads). The DQN update overhead study times one update alone, at
+one thread and at --threads, with its phases at one thread.
 """
 
 from __future__ import annotations
@@ -106,7 +109,9 @@ UPDATE_PHASES = {
 
 def update_only(ks: list[int], reps: int = 5, calls: int = 50) -> dict[str, dict[str, float]]:
     """Median µs of one DQN update (single DQNAgent vs BatchedDQN at each K), interleaved,
-    and for BatchedDQN the µs of each of its phases (the rest: TD target, loss, bookkeeping)."""
+    and for BatchedDQN at one torch thread the µs of each of its phases (the rest: TD target,
+    loss, bookkeeping; with more threads the lanes' shards run their phases at once)."""
+    phases = torch.get_num_threads() == 1
     import numpy as np
 
     from dronenav_mj.agents.batched_dqn import BatchedDQN
@@ -131,9 +136,10 @@ def update_only(ks: list[int], reps: int = 5, calls: int = 50) -> dict[str, dict
     for k in ks:
         learners[str(k)] = learner = BatchedDQN([spec] * k, cfg, list(range(k)))
         fill(lambda o, a, r, n, d, b=learner: b.observe(o, a, r, n, d, d & False), k)
-        timers[str(k)] = timer = _Timer()
-        for method, label in UPDATE_PHASES.items():
-            timer.wrap(learner, method, label)
+        if phases:
+            timers[str(k)] = timer = _Timer()
+            for method, label in UPDATE_PHASES.items():
+                timer.wrap(learner, method, label)
     times: dict[str, list[float]] = defaultdict(list)
     for _ in range(reps):
         for name, learner in learners.items():

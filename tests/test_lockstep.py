@@ -98,6 +98,27 @@ def test_a_run_does_not_depend_on_its_group(algo, kw):
         assert _comparable(rows[seeds.index(3)]) == alone, seeds
 
 
+SHARDED_DQN = {"learning_starts": "70", "target_update_interval": "50"}
+
+
+@pytest.mark.parametrize(
+    "agent",
+    [
+        SHARDED_DQN,
+        {**SHARDED_DQN, "per": "true"},
+        {**SHARDED_DQN, "n_step": "3", "max_grad_norm": "0.5"},
+    ],
+)
+def test_shards_on_two_threads_do_not_change_a_run(agent):
+    """With two torch threads BatchedDQN updates its lanes in two shards at once (threads of
+    one torch thread each): seed 3, in the second shard, gives the rows of seed 3 alone."""
+    kw = {"agent": agent, "start_goal": "random"}
+    alone = _comparable(_rows_single(_cfg("dqn", 3, 20, **kw)))
+    torch.set_num_threads(2)
+    rows = _rows_lockstep([_cfg("dqn", s, 20, **kw) for s in (0, 5, 3)])
+    assert _comparable(rows[2]) == alone
+
+
 @pytest.mark.parametrize("algo", ["qlearning", "dqn"])
 @pytest.mark.parametrize(
     "map_spec,kw",

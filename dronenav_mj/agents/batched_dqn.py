@@ -16,6 +16,8 @@ be dropped (`keep`) when their runs finish.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -86,6 +88,20 @@ def _linear_backward(
     return torch.bmm(grad_out, w) if need_input else None
 
 
+@dataclass
+class _Shard:
+    """A contiguous range of lanes updated on its own thread: views of the stacked state."""
+
+    lanes: slice
+    data: list[torch.Tensor]
+    online: list[Layer]
+    target: list[Layer]
+    adam_params: list[torch.Tensor]
+    adam_moments: list[list[torch.Tensor]]
+    draws: LaneIntegers
+    mean_grad: torch.Tensor | None = None
+
+
 class BatchedDQN:
     """K DQN learners (one per seed) with one batched update per step; lanes = runs."""
 
@@ -119,7 +135,7 @@ class BatchedDQN:
         ]
         self._set_params(stacked)
         self.target = [p.clone() for p in stacked]
-        self._target = _layers(self.target)
+        self._shards = []
         self._adam_step = torch.zeros((), dtype=torch.float32)
         """Adam's step count, one for all lanes (they update together)."""
         self.steps = 0
@@ -138,13 +154,13 @@ class BatchedDQN:
         Adam moments, stacked the same way (zeros when None)."""
         self.data = stacked
         self._np = [d.numpy() for d in stacked]
-        self._online = _layers(stacked)
         self._lane_split = [d[0].numel() % ADAM_BLOCK != 0 for d in stacked]
         if moments is None:
             moments = [[torch.zeros_like(d) for d in stacked] for _ in range(2)]
         self._exp_avg, self._exp_avg_sq = moments
         self._adam_params = self._per_adam_tensor(stacked)
         self._adam_moments = [self._per_adam_tensor(m) for m in moments]
+        self._shards: list[_Shard] = []
 
     def _per_adam_tensor(self, tensors: list[torch.Tensor]) -> list[torch.Tensor]:
         """Stacked tensors as fused Adam takes them: whole, or one row per lane (_lane_split)."""
@@ -156,14 +172,14 @@ class BatchedDQN:
                 out.append(t)
         return out
 
-    def _adam(self, grads: list[torch.Tensor]) -> None:
-        """One fused Adam step of every lane, as torch.optim.Adam(fused=True) takes it."""
-        self._adam_step.add_(1)
-        params = self._adam_params
+    def _adam(self, grads: list[torch.Tensor], shard: _Shard) -> None:
+        """One fused Adam step of the shard's lanes, as torch.optim.Adam(fused=True) takes it
+        (the step count is advanced once per update, in _learn)."""
+        params = shard.adam_params
         torch._fused_adam_(
             params,
             self._per_adam_tensor(grads),
-            *self._adam_moments,
+            *shard.adam_moments,
             [],
             [self._adam_step] * len(params),
             lr=self.config.lr,
@@ -288,18 +304,19 @@ class BatchedDQN:
             ):
                 buf.add(*tr)
 
-    def _sample(self) -> tuple[Any, ...]:
+    def _sample(self, shard: _Shard) -> tuple[Any, ...]:
         cfg, b = self.config, self.config.batch_size
+        buffers = self.buffers[shard.lanes]
         if cfg.per:
             beta = self.beta
-            batches = [buf.sample(b, beta) for buf in self.buffers]  # type: ignore[call-arg]
+            batches = [buf.sample(b, beta) for buf in buffers]  # type: ignore[call-arg]
             obs, actions, rewards, next_obs, dones, discounts, idx, weights = (
                 np.stack(field) for field in zip(*batches)
             )
             return obs, actions, rewards, next_obs, discounts * (1 - dones), idx, weights
-        sizes = [buf.size for buf in self.buffers]  # n-step windows fill lanes unevenly
-        idx = self.lane_ints.below(sizes[0] if self.config.n_step == 1 else np.array(sizes), b)
-        flat = idx * self._columns + self._rows[:, None]
+        sizes = [buf.size for buf in buffers]  # n-step windows fill lanes unevenly
+        idx = shard.draws.below(sizes[0] if cfg.n_step == 1 else np.array(sizes), b)
+        flat = idx * self._columns + self._rows[shard.lanes, None]
         dim = self.spec.obs_dim
         if cfg.n_step == 1:
             boot = self.r_boot.reshape(-1).take(flat)
@@ -375,25 +392,72 @@ class BatchedDQN:
         if self.steps % cfg.target_update_interval == 0:
             self._sync_target()
 
+    def _shard_list(self, n: int) -> list[_Shard]:
+        """The lanes cut into n contiguous shards (built once per lane set)."""
+        if len(self._shards) != n:
+            bounds = np.linspace(0, self.k, n + 1).round().astype(int)
+            self._shards = []
+            for lo, hi in zip(bounds[:-1], bounds[1:]):
+                lanes = slice(int(lo), int(hi))
+                data = [d[lanes] for d in self.data]
+                moments = [[m[lanes] for m in ms] for ms in (self._exp_avg, self._exp_avg_sq)]
+                self._shards.append(
+                    _Shard(
+                        lanes,
+                        data,
+                        _layers(data),
+                        _layers([t[lanes] for t in self.target]),
+                        self._per_adam_tensor(data),
+                        [self._per_adam_tensor(m) for m in moments],
+                        self.lane_ints.part(lanes),
+                    )
+                )
+        return self._shards
+
     def _learn(self) -> None:
+        """One update of every lane. With torch set to T > 1 threads the lanes are cut into T
+        shards updated at once on T threads of one torch thread each (every lane's numbers
+        are the same: nothing a lane computes depends on the lanes beside it)."""
+        self._adam_step.add_(1)
+        threads = torch.get_num_threads()
+        shards = self._shard_list(max(1, min(threads, self.k)))
+        if len(shards) == 1:
+            self._learn_shard(shards[0])
+        else:
+            torch.set_num_threads(1)
+            try:
+                if getattr(self, "_pool", None) is None or self._pool_size != len(shards) - 1:
+                    self._pool = ThreadPoolExecutor(len(shards) - 1)
+                    self._pool_size = len(shards) - 1
+                futures = [self._pool.submit(self._learn_shard, s) for s in shards[1:]]
+                self._learn_shard(shards[0])
+                for f in futures:
+                    f.result()
+            finally:
+                torch.set_num_threads(threads)
+        self.updates += 1
+        self._loss_count += 1
+
+    def _learn_shard(self, shard: _Shard) -> None:
         cfg = self.config
-        obs, actions, rewards, next_obs, boot, idx, weights = self._sample()
+        obs, actions, rewards, next_obs, boot, idx, weights = self._sample(shard)
         next_t = torch.from_numpy(next_obs)
-        q_next = self._forward(self._target, next_t)
+        q_next = self._forward(shard.target, next_t)
         if cfg.double:  # td_target's formula, the products in numpy (float32, the same bits)
-            best = self._forward(self._online, next_t).argmax(dim=2, keepdim=True)
+            best = self._forward(shard.online, next_t).argmax(dim=2, keepdim=True)
             next_value = q_next.gather(2, best).squeeze(2)
         else:
             next_value = q_next.max(dim=2).values
         target = torch.from_numpy(rewards + boot * next_value.numpy())
         keep: list[torch.Tensor] = []
-        q_all = self._forward(self._online, torch.from_numpy(obs), keep)
+        q_all = self._forward(shard.online, torch.from_numpy(obs), keep)
         index = torch.from_numpy(actions).unsqueeze(2)
         q = q_all.gather(2, index).squeeze(2)
         loss_fn = F.mse_loss if cfg.loss == "mse" else F.smooth_l1_loss
         per_sample = loss_fn(q, target, reduction="none")
-        b = q.shape[1]
-        grad = self._mean_grad(b)  # d(mean over the batch)/d(sample), as autograd's mean
+        if shard.mean_grad is None or shard.mean_grad.shape != q.shape:
+            shard.mean_grad = torch.ones(q.shape) / q.shape[1]
+        grad = shard.mean_grad  # d(mean over the batch)/d(sample), as autograd's mean
         if cfg.per:
             w = torch.from_numpy(weights)
             per_sample = w * per_sample
@@ -404,28 +468,19 @@ class BatchedDQN:
         else:
             grad_q = torch.ops.aten.smooth_l1_loss_backward(grad, q, target, 0, 1.0)
         grad_all = torch.zeros_like(q_all).scatter_add_(2, index, grad_q.unsqueeze(2))
-        grads = self._backward(self.data, keep, grad_all)
+        grads = self._backward(shard.data, keep, grad_all)
         if cfg.max_grad_norm > 0:
             self._clip(grads)
-        self._adam(grads)
+        self._adam(grads, shard)
         if cfg.per:
             td = (target - q).numpy()
-            for j, buf in enumerate(self.buffers):
+            for j, buf in enumerate(self.buffers[shard.lanes]):
                 buf.update_priorities(idx[j], td[j])  # type: ignore[attr-defined]
-        self.updates += 1
-        self._loss_sum += loss.numpy()
-        self._loss_count += 1
-
-    def _mean_grad(self, b: int) -> torch.Tensor:
-        """(K, B) filled with 1/B, the gradient of a per-lane batch mean (cached)."""
-        cached = getattr(self, "_mean_grad_cache", None)
-        if cached is None or cached.shape != (self.k, b):
-            cached = self._mean_grad_cache = torch.ones(self.k, b) / b
-        return cached
+        self._loss_sum[shard.lanes] += loss.numpy()
 
     def _clip(self, grads: list[torch.Tensor]) -> None:
         """clip_grad_norm_ of each lane on its own gradients (norm of the per-tensor norms)."""
-        k = self.k
+        k = len(grads[0])
         norms = torch.stack([torch.linalg.vector_norm(g.view(k, -1), dim=1) for g in grads], 1)
         total = torch.linalg.vector_norm(norms, dim=1).numpy()  # float32 math as torch does it
         coef = torch.from_numpy(np.minimum(self.config.max_grad_norm / (total + 1e-6), 1.0))
@@ -470,7 +525,6 @@ class BatchedDQN:
         lanes = np.asarray(lanes, dtype=np.int64)
         sel = torch.from_numpy(lanes)
         self.target = [t.index_select(0, sel) for t in self.target]
-        self._target = _layers(self.target)
         moments = [[m.index_select(0, sel) for m in ms] for ms in (self._exp_avg, self._exp_avg_sq)]
         self._set_params([d.index_select(0, sel) for d in self.data], moments)
         self.seeds = [self.seeds[j] for j in lanes]

@@ -40,6 +40,13 @@ class LaneIntegers:
         self.has_half = self.has_half[lanes]
         self.half = self.half[lanes]
 
+    def part(self, lanes: slice) -> LaneIntegers:
+        """The draws of a contiguous range of lanes, sharing their state with this object."""
+        sub = LaneIntegers.__new__(LaneIntegers)
+        sub.bitgens = self.bitgens[lanes]
+        sub.has_half, sub.half = self.has_half[lanes], self.half[lanes]  # views
+        return sub
+
     def one(self, j: int, n: int) -> int:
         """Lane j's `integers(n)`."""
         threshold = (2**32 - n) % n
@@ -92,8 +99,8 @@ class LaneIntegers:
         used = first + count  # halves[:, :used] consumed; one more is the spare, if drawn
         spare = np.where(drawing, used < 1 + 2 * words, has)
         taken = halves[np.arange(k), np.minimum(used, 2 * width)]
-        self.half = np.where(drawing, np.where(spare, taken, 0), self.half).astype(np.uint64)
-        self.has_half = spare
+        self.half[:] = np.where(drawing, np.where(spare, taken, 0), self.half)
+        self.has_half[:] = spare
         rejected = drawing & ((m & _LOW) < threshold[:, None]).any(axis=1)
         for j in np.flatnonzero(rejected):
             stream = halves[j, first[j] : 1 + 2 * int(words[j])]
@@ -111,12 +118,12 @@ class LaneIntegers:
             raw[j] = b.random_raw(width)
         halves = raw.view(np.uint32)  # little-endian: low, high, low, high, ...
         u = halves
-        old = self.half
+        old = self.half.copy()
         if has.any():
             u = halves.copy()
             u[has, 1:] = halves[has, :-1]
             u[has, 0] = old[has]
-            self.half = np.where(has, halves[:, -1], old).astype(np.uint64)
+            self.half[has] = halves[has, -1]
         out = ((u.astype(np.uint64) * np.uint64(n)) >> _SHIFT).astype(np.int64)
         threshold = (2**32 - n) % n
         if threshold:
