@@ -138,6 +138,9 @@ class BatchedDQN:
         self._shards = []
         self._adam_step = torch.zeros((), dtype=torch.float32)
         """Adam's step count, one for all lanes (they update together)."""
+        self._pool: ThreadPoolExecutor | None = None
+        """Threads for the shards beyond the first (_learn), made on first need."""
+        self._pool_workers = 0
         self.steps = 0
         self.updates = 0
         self.episodes = np.zeros(k, dtype=np.int64)
@@ -158,8 +161,6 @@ class BatchedDQN:
         if moments is None:
             moments = [[torch.zeros_like(d) for d in stacked] for _ in range(2)]
         self._exp_avg, self._exp_avg_sq = moments
-        self._adam_params = self._per_adam_tensor(stacked)
-        self._adam_moments = [self._per_adam_tensor(m) for m in moments]
         self._shards: list[_Shard] = []
 
     def _per_adam_tensor(self, tensors: list[torch.Tensor]) -> list[torch.Tensor]:
@@ -426,9 +427,9 @@ class BatchedDQN:
         else:
             torch.set_num_threads(1)
             try:
-                if getattr(self, "_pool", None) is None or self._pool_size != len(shards) - 1:
-                    self._pool = ThreadPoolExecutor(len(shards) - 1)
-                    self._pool_size = len(shards) - 1
+                if self._pool is None or self._pool_workers < len(shards) - 1:
+                    self._pool_workers = len(shards) - 1
+                    self._pool = ThreadPoolExecutor(self._pool_workers)
                 futures = [self._pool.submit(self._learn_shard, s) for s in shards[1:]]
                 self._learn_shard(shards[0])
                 for f in futures:
