@@ -45,6 +45,18 @@ class SimClock:
 
 _VIEWS = ("qpos", "qvel", "warm", "ctrl", "xfrc", "mass", "inertia")
 """The per-world arrays of Slots that fly_pool takes, in its order."""
+MIN_TUPLE = 8
+"""fly_pool is compiled once per length of its tuples of views, so they are padded."""
+
+
+def _padded(arrays: list[np.ndarray]) -> tuple[np.ndarray, ...]:
+    """`arrays` as a tuple padded with its last array to a power of two >= MIN_TUPLE entries
+    (fly_pool reads only the first len(arrays)): one compilation serves every pool size up to it.
+    Typed lists would need none, but cost fly_pool a fifth of its speed."""
+    size = MIN_TUPLE
+    while size < len(arrays):
+        size *= 2
+    return tuple(arrays) + (arrays[-1],) * (size - len(arrays))
 
 
 class Slots:
@@ -92,13 +104,14 @@ class SlotPool:
         self.views = (
             np.array([s.model._address for s in slots], dtype=np.int64),
             np.array([s.data._address for s in slots], dtype=np.int64),
-            *(tuple(getattr(s, name) for s in slots) for name in _VIEWS),
-            tuple(mocap),
-            tuple(scalar_views(s.data)[0] for s in slots),
-            tuple(s.warnings for s in slots),
+            *(_padded([getattr(s, name) for s in slots]) for name in _VIEWS),
+            _padded(mocap),
+            _padded([scalar_views(s.data)[0] for s in slots]),
+            _padded([s.warnings for s in slots]),
         )
         """sim.batch_kernel.fly_pool's first arguments: the models' and datas' addresses and,
-        one array per model, the views of what it reads and writes."""
+        one array per model, the views of what it reads and writes (tuples padded as
+        `_padded` says)."""
         self.warned = np.zeros((len(slots), self.slots[0].warnings.size), dtype=np.int32)
         """Each model's warning counts when it was loaded or last stepped."""
 
