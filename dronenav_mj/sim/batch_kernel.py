@@ -7,7 +7,7 @@ a bad state or a model warning charged as there), with the single env's per-dron
 `sim.flight_kernel` (law, estimate, forces), and MuJoCo's `mj_step` called through its C
 address without the GIL, so that the lanes of `Lanes` run on every core at once. Per-copy
 arrays are indexed by the copy's row in the flight (`slot_copy` says which copy a slot holds);
-MuJoCo state is reached through per-model views (typed lists with one array per model).
+MuJoCo state is reached through per-model views (tuples with one array per model, padded).
 
 The loop returns to Python at a tick whose stepped models have a contact (`CONTACT`): Python
 names the geoms each slot touches (`hit_other`) and calls again with `resume=True`.
