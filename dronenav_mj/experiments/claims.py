@@ -105,3 +105,19 @@ def claim_scores(result: dict[str, Any], budget: int) -> dict[str, float]:
         "heldout_success": float(evals.get("heldout", {}).get("success_rate", float("nan"))),
         "return_std": float(summary["return_std"]),
     }
+
+
+def _num(value: float) -> str:
+    """Three significant digits below 1,000, whole numbers above (1,905, not 1.91e+03)."""
+    return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.3g}"
+
+
+def claim_cells(c: dict[str, Any]) -> str:
+    """A claim's `X mean | Y mean | P(X better) [95% CI] | verdict` table cells."""
+    if c.get("p_better") is None:
+        return f"– | – | – | {c['verdict']}"
+    lo, hi = c["p_better_ci"]
+    return (
+        f"{_num(c['x_mean'])} | {_num(c['y_mean'])} | "
+        f"{c['p_better']:.2f} [{lo:.2f}, {hi:.2f}] | **{c['verdict']}**"
+    )

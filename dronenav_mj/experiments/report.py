@@ -9,7 +9,13 @@ from typing import Any
 
 import numpy as np
 
-from dronenav_mj.experiments.claims import CLAIMS, FAILED_PATH_RATIO, claim_scores, verdict
+from dronenav_mj.experiments.claims import (
+    CLAIMS,
+    FAILED_PATH_RATIO,
+    claim_cells,
+    claim_scores,
+    verdict,
+)
 from dronenav_mj.stats import describe
 
 
@@ -176,22 +182,6 @@ def _fmt(stat: dict[str, float], digits: int = 2) -> str:
     if stat["n"] == 1:
         return f"{stat['mean']:.{digits}f}"
     return f"{stat['mean']:.{digits}f} ± {stat['std']:.{digits}f}"
-
-
-def _num(value: float) -> str:
-    """Three significant digits below 1,000, whole numbers above (1,905, not 1.91e+03)."""
-    return f"{value:,.0f}" if abs(value) >= 1000 else f"{value:.3g}"
-
-
-def claim_cells(c: dict[str, Any]) -> str:
-    """A claim's `X mean | Y mean | P(X better) [95% CI] | verdict` table cells."""
-    if c.get("p_better") is None:
-        return f"– | – | – | {c['verdict']}"
-    lo, hi = c["p_better_ci"]
-    return (
-        f"{_num(c['x_mean'])} | {_num(c['y_mean'])} | "
-        f"{c['p_better']:.2f} [{lo:.2f}, {hi:.2f}] | **{c['verdict']}**"
-    )
 
 
 def _fmt_iqm(stat: dict[str, float], digits: int = 2) -> str:

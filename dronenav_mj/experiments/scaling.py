@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from dronenav_mj.experiments.claims import FAILED_PATH_RATIO, verdict
+from dronenav_mj.experiments.claims import FAILED_PATH_RATIO, claim_cells, verdict
 from dronenav_mj.experiments.runner import EvalSpec, Trial
 from dronenav_mj.stats import describe
 
@@ -320,8 +320,6 @@ def report_lines(out: Path, payload: dict[str, Any], timing: dict[str, Any]) -> 
         for lr in learners
     )
     trials = _runs(payload["trials"])
-    from dronenav_mj.experiments.report import claim_cells
-
     lines = [
         "",
         "## Scalability: random maps of growing size",
