@@ -80,11 +80,11 @@ and a model is stepped until its last copy's action ends, its finished worlds pa
 stepped, so copies are spread over several models of at most this many worlds. With the ticks
 compiled 4 is the fastest: B = 32 on one lane, CPU time, median of 4 rounds at load 8.3–8.9,
 439k / 485k / 429k physics steps/s at 2 / 4 / 8 worlds a model."""
-MIN_LANE_COPIES = 4
+MIN_LANE_COPIES = 16
 """By default a second thread (lane) takes over only from this many copies a lane. With the ticks
-compiled a lane's fixed cost per tick is a few loop iterations, not the numpy passes that once
-made two lanes lose below 16 copies each (at 6db366d B = 8 ran 0.58x a single env on two threads
-and 0.86x on one, idle), so B = 8 flies on two lanes of 4 copies."""
+compiled a lane's fixed cost is small, but B = 8 still flew faster on one lane than on two in
+both measurements (scripts/bench_scale.py, medians of 5 rounds: 1.35x vs 1.13x a single env at
+load 9.8, 1.30x vs 0.89x at load 3.5, where this machine gave the process one core)."""
 
 STEP_KEYS: dict[str, Any] = {
     "is_success": np.bool_,
