@@ -252,6 +252,28 @@ def test_a_broken_copy_is_truncated_alone() -> None:
     assert reward[0] == reward[1] == 0.0 and info["sim_time"][0] == 0.0
 
 
+def test_a_copy_going_bad_mid_flight_stops_alone() -> None:
+    """A copy whose state passes MuJoCo's bad-state bound during a tick (fly_pool's check at the
+    next tick) ends unstable after that tick; its model's neighbours fly as single envs."""
+    vec = QuadNavVectorEnv(3, "physics5", worlds_per_model=3)
+    singles = [QuadNavEnv("physics5") for _ in range(3)]
+    vec.reset(seed=0)
+    for i, env in enumerate(singles):
+        env.reset(seed=i)
+    vec._qvel[0, [0, 3]] = 1e10 - 0.5  # within the bound now, beyond it after one tick
+    actions = [mdp.UP, mdp.UP, mdp.RIGHT]
+    obs, reward, terminated, truncated, info = vec.step(np.array(actions))
+    assert truncated[0] and info["unstable"][0] and info["physics_steps"][0] == 5
+    for i in (1, 2):
+        o, r, term, trunc, s_info = singles[i].step(actions[i])
+        assert np.array_equal(obs[i], o) and (reward[i], terminated[i], truncated[i]) == (
+            r,
+            term,
+            trunc,
+        )
+        assert info["sim_time"][i] == s_info["sim_time"] and not info["unstable"][i]
+
+
 # ---------------------------------------------------------------- VectorEnv API
 
 
