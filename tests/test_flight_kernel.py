@@ -1,8 +1,10 @@
 """The compiled tick loop (sim.flight_kernel) against the Python loop it replaced, bit for bit.
 
 `PythonLoopEnv._fly` is QuadNavEnv's flight loop as it was in Python before the compiled loop
-(main at 883e9bb), reading the same carried state; every flight of QuadNavEnv must equal it
-exactly: the per-tick trajectory, every info value, observations and rewards.
+(main at 883e9bb), reading the same carried state, with the control law interpreted
+(`control.law.py_func`, the source of the Python law it replaced); every flight of QuadNavEnv
+must equal it exactly: the per-tick trajectory, every info value, observations and rewards. The
+compiled law equals itself interpreted and the numpy rows of BatchQuadController bit for bit.
 """
 
 from __future__ import annotations
@@ -16,9 +18,10 @@ import pytest
 from dronenav_mj import mdp
 from dronenav_mj.envs import QuadNavEnv
 from dronenav_mj.maps import astar_path, path_actions
+from dronenav_mj.sim import control, rules
 from dronenav_mj.sim import flight_kernel as kernel
-from dronenav_mj.sim import rules
-from dronenav_mj.sim.control import ControlGains, QuadController
+from dronenav_mj.sim.batch_control import BatchQuadController
+from dronenav_mj.sim.control import ControlGains, QuadController, RowLaw, law_constants
 from dronenav_mj.sim.mjc import scalar_views
 from dronenav_mj.sim.rules import Flight
 
@@ -28,7 +31,7 @@ class PythonLoopEnv(QuadNavEnv):
 
     def _fly(self, tx: float, ty: float, tz: float, hold: bool) -> Flight:
         m, d = self.model, self.data
-        step, law = mujoco.mj_step, self.controller.law
+        step, law = mujoco.mj_step, interpreted_law(self.controller)
         qpos_list, qvel_list, ctrl, xfrc = d.qpos.tolist, d.qvel.tolist, d.ctrl, self._xfrc
         hook, max_ticks, min_ticks = self.on_tick, self.max_ticks, self._min_ticks
         movers, mocap_pos, dt = self._movers, d.mocap_pos, self.control_dt
@@ -149,6 +152,16 @@ class PythonLoopEnv(QuadNavEnv):
         )
 
 
+def interpreted_law(controller: QuadController) -> RowLaw:
+    """QuadController.law with the law run by the Python interpreter instead of compiled."""
+    k, python = law_constants(controller), control.law.py_func
+
+    def row_law(px, py, pz, q, v, tx, ty, tz, ix, iy, iz):  # noqa: ANN001, ANN202
+        return python(k, px, py, pz, *q[3:], *v, tx, ty, tz, ix, iy, iz)
+
+    return row_law
+
+
 def flights(cls: type, actions: list[int], **kwargs: object) -> list[tuple]:
     """Every step of `actions` (reset after an episode ends), trajectory included."""
     env = cls(record_trajectory=True, **kwargs)
@@ -226,23 +239,31 @@ def test_movers_hooks_and_wait_fly_the_python_loop_bit_for_bit() -> None:
 
 
 @pytest.mark.parametrize("airframe", ["quadrotor", "cf2"])
-def test_compiled_law_is_the_scalar_law_bit_for_bit(airframe: str) -> None:
+def test_compiled_law_is_the_interpreted_and_the_numpy_law_bit_for_bit(airframe: str) -> None:
     env = QuadNavEnv("physics5", airframe=airframe)
     rng = np.random.default_rng(0)
+    n = 64  # BatchQuadController's array path (not its per-row scalar path)
     for gains in (None, ControlGains(max_acc_xy=0.0, ki_z=40.0)):
         ctrl = QuadController(env.model, env.scene.drone_body, gains, env.control_dt)
-        k = kernel.law_constants(ctrl)
-        for _ in range(500):
-            pos = rng.uniform(0.0, 3.0, 3)
-            quat = rng.normal(size=4) * [1.0, *rng.uniform(0.0, 1.0, 3)]
-            quat /= np.linalg.norm(quat)
-            q = [*pos.tolist(), *quat.tolist()]
-            v = rng.normal(0.0, rng.uniform(0.0, 2.0), 6).tolist()
-            target = (pos + rng.normal(0.0, 0.3, 3) * rng.uniform(0.0, 5.0)).tolist()
-            integral = rng.normal(0.0, 2.0, 3).tolist()
-            want = ctrl.law(*pos.tolist(), q, v, *target, *integral)
-            got = kernel.law(k, *pos.tolist(), *q[3:], *v, *target, *integral)
-            assert got == want
+        batch = BatchQuadController(env.model, env.scene.drone_body, gains, env.control_dt)
+        k, python = law_constants(ctrl), interpreted_law(ctrl)
+        pos = rng.uniform(0.0, 3.0, (n, 3))
+        quat = rng.normal(size=(n, 4)) * np.c_[np.ones(n), rng.uniform(0.0, 1.0, (n, 3))]
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        qpos = np.c_[pos, quat]
+        qvel = rng.normal(0.0, 1.0, (n, 6)) * rng.uniform(0.0, 2.0, (n, 1))
+        target = pos + rng.normal(0.0, 0.3, (n, 3)) * rng.uniform(0.0, 5.0, (n, 1))
+        integral = rng.normal(0.0, 2.0, (n, 3))
+        rows = integral.copy()
+        forces = batch.command(pos, qpos, qvel, target, rows)
+        for j in range(n):
+            args = (*pos[j].tolist(), qpos[j].tolist(), qvel[j].tolist(), *target[j].tolist())
+            want = python(*args, *integral[j].tolist())
+            assert ctrl.law(*args, *integral[j].tolist()) == want
+            assert (
+                control.law(k, *args[:3], *args[3][3:], *args[4], *args[5:], *integral[j]) == want
+            )
+            assert (*forces[:, j].tolist(), *rows[j].tolist()) == want
 
 
 def test_scalar_views_follow_ncon_and_time() -> None:

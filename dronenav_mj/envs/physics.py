@@ -61,7 +61,7 @@ from dronenav_mj.maps import Cell, GridMap, mover_name
 from dronenav_mj.sim import flight_kernel as kernel
 from dronenav_mj.sim import rules
 from dronenav_mj.sim.airframe import get_airframe
-from dronenav_mj.sim.control import ControlGains, QuadController
+from dronenav_mj.sim.control import ControlGains, QuadController, law_constants
 from dronenav_mj.sim.estimate import filter_gain
 from dronenav_mj.sim.mjc import scalar_views
 from dronenav_mj.sim.movers import MoverTrack, min_ticks
@@ -295,7 +295,7 @@ class QuadNavEnv(NavEnv):
             d.mocap_pos, np.array(mocaps, dtype=np.int64),
         )  # fmt: skip
         """fly_ticks' first arguments: the model, the data and the views of what it reads."""
-        self._law_constants = kernel.law_constants(self.controller)
+        self._law_constants = law_constants(self.controller)
         self._path = np.zeros((self.max_ticks + 1, 4))
         """(time, x, y, z) at the start of every tick of the last flight."""
 

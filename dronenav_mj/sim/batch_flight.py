@@ -40,8 +40,9 @@ from dronenav_mj.sim import rules
 from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.batch_kernel import fly_pool
 from dronenav_mj.sim.batch_slots import SlotPool, bad_rows
+from dronenav_mj.sim.control import law_constants
 from dronenav_mj.sim.estimate import filter_gain
-from dronenav_mj.sim.flight_kernel import CONTACT, FlightSpec, law_constants
+from dronenav_mj.sim.flight_kernel import CONTACT, FlightSpec
 from dronenav_mj.sim.movers import min_ticks, mover_xy
 from dronenav_mj.sim.rules import Boxes, Flight, PhysicsParams, Pillars
 

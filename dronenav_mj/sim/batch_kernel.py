@@ -18,7 +18,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from dronenav_mj.sim.flight_kernel import CONTACT, ENDED, external_force, law, smoothstep
+from dronenav_mj.sim.control import law
+from dronenav_mj.sim.flight_kernel import CONTACT, ENDED, external_force, smoothstep
 from dronenav_mj.sim.mjc import MJ_STEP
 from dronenav_mj.sim.movers import MOVER_TIME
 

@@ -5,8 +5,7 @@ rules of `sim.rules`, the law of `sim.control`, the estimate of `sim.estimate`, 
 `external_force`), calling MuJoCo's `mj_step` through its C address (`sim.mjc`) without the GIL,
 and reading and writing the drone's state through numpy views of its MjData. Every operation is
 the scalar Python law's, in its order and without fast-math, so a flight is the Python flight
-bit for bit (tests/test_flight_kernel.py compares the law with `QuadController.law` and whole
-flights with QuadNavVectorEnv's numpy law).
+bit for bit (tests/test_flight_kernel.py compares whole flights with that loop, interpreted).
 
 The loop leaves to Python what only Python can do: a tick with a contact (`CONTACT`: the env
 names the geom touched and, if it is not the drone's, resumes the tick with `resume=True`) and,
@@ -15,13 +14,12 @@ when the env has an `on_tick` hook, every tick (`one_tick=True` returns `TICKED`
 
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
-from dronenav_mj.sim.control import QuadController
+from dronenav_mj.sim.control import law
 from dronenav_mj.sim.mjc import MJ_STEP
 from dronenav_mj.sim.movers import MOVER_TIME
 
@@ -84,79 +82,6 @@ TARGET = FlightSpec._fields.index("tx")
 """Where tx, ty, tz and hold start in a spec array (set per flight)."""
 WIND = FlightSpec._fields.index("wind_x")
 """Where wind_x and wind_y start in a spec array (set per episode)."""
-
-
-def law_constants(controller: QuadController) -> np.ndarray:
-    """The folded gains and motor limits of a controller, in the order `law` reads them."""
-    k = controller.folded
-    head = (k.km, k.kp_xy, k.kd_xy, k.kp_z, k.kd_z, k.ki_dt_xy, k.ki_dt_z, k.zone, k.zone_xy)
-    mid = (k.vzone, k.imax_xy, k.imax_z, k.fmax_xy, k.fmax_xy2, k.amax_z, k.gravity)
-    tail = (*k.kr, *k.kw, *controller.ctrl_low, *controller.ctrl_high)
-    return np.array((*head, *mid, *tail), dtype=np.float64)
-
-
-@njit(nogil=True, cache=True)
-def law(k, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz, tx, ty, tz, ix, iy, iz):  # noqa: ANN001, ANN201
-    """QuadController.law, operation for operation: (f0, f1, f2, f3, ix, iy, iz)."""
-    km, kp_xy, kd_xy, kp_z, kd_z = k[0], k[1], k[2], k[3], k[4]
-    ki_xy, ki_z, zone, zone_xy, vzone = k[5], k[6], k[7], k[8], k[9]
-    imax_xy, imax_z, fmax_xy, fmax_xy2, amax_z, grav = k[10], k[11], k[12], k[13], k[14], k[15]
-    kr_x, kr_y, kr_z, kw_x, kw_y, kw_z = k[16], k[17], k[18], k[19], k[20], k[21]
-    lo0, lo1, lo2, lo3, hi0, hi1, hi2, hi3 = k[22], k[23], k[24], k[25], k[26], k[27], k[28], k[29]
-    ex, ey, ez = tx - px, ty - py, tz - pz
-    if -zone < ez < zone:
-        iz += ki_z * ez
-        iz = imax_z if iz > imax_z else -imax_z if iz < -imax_z else iz
-    if -zone_xy < ex < zone_xy and -vzone < vx < vzone:
-        ix += ki_xy * ex
-        ix = imax_xy if ix > imax_xy else -imax_xy if ix < -imax_xy else ix
-    if -zone_xy < ey < zone_xy and -vzone < vy < vzone:
-        iy += ki_xy * ey
-        iy = imax_xy if iy > imax_xy else -imax_xy if iy < -imax_xy else iy
-    az = kp_z * ez - kd_z * vz + iz
-    az = amax_z if az > amax_z else -amax_z if az < -amax_z else az
-    fx = kp_xy * ex - kd_xy * vx
-    fy = kp_xy * ey - kd_xy * vy
-    fz = km * (az + grav)
-    h2 = fx * fx + fy * fy
-    if h2 > fmax_xy2:
-        s = fmax_xy / math.sqrt(h2)
-        fx *= s
-        fy *= s
-    fx += km * ix
-    fy += km * iy
-    x2, y2, z2 = qx + qx, qy + qy, qz + qz
-    xx, yy, zz = qx * x2, qy * y2, qz * z2
-    xy, xz, yz = qx * y2, qx * z2, qy * z2
-    wx_, wy_, wz_ = qw * x2, qw * y2, qw * z2
-    r00, r10, r20 = 1.0 - yy - zz, xy + wz_, xz - wy_
-    r01, r11, r21 = xy - wz_, 1.0 - xx - zz, yz + wx_
-    r02, r12, r22 = xz + wy_, yz - wx_, 1.0 - xx - yy
-    s0 = fx * r00 + fy * r10 + fz * r20
-    s1 = fx * r01 + fy * r11 + fz * r21
-    thrust = fx * r02 + fy * r12 + fz * r22
-    m2 = fy * fy + fz * fz
-    big_m = math.sqrt(m2)
-    i_n, i_m = 1.0 / math.sqrt(fx * fx + m2), 1.0 / big_m
-    k_ = fx * i_m
-    erx = i_n * s1 + i_m * (fy * r22 - fz * r12)
-    ery = i_n * (big_m * r02 - s0 - k_ * (thrust - fx * r02))
-    erz = i_m * (fz * r10 - fy * r20) + i_n * (k_ * (s1 - fx * r01) - big_m * r01)
-    tau_x = kr_x * erx + kw_x * wx
-    tau_y = kr_y * ery + kw_y * wy
-    tau_z = kr_z * erz + kw_z * wz
-    p, m = thrust + tau_z, thrust - tau_z
-    u, w = tau_x - tau_y, tau_x + tau_y
-    f0, f1, f2, f3 = p + u, m - w, p - u, m + w
-    return (
-        lo0 if f0 < lo0 else hi0 if f0 > hi0 else f0,
-        lo1 if f1 < lo1 else hi1 if f1 > hi1 else f1,
-        lo2 if f2 < lo2 else hi2 if f2 > hi2 else f2,
-        lo3 if f3 < lo3 else hi3 if f3 > hi3 else f3,
-        ix,
-        iy,
-        iz,
-    )
 
 
 @njit(nogil=True, cache=True)
