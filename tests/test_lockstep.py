@@ -225,3 +225,31 @@ def test_parse_seeds(text, seeds):
 def test_parse_seeds_rejects(text):
     with pytest.raises(ValueError, match="--seeds"):
         parse_seeds(text)
+
+
+def test_clipping_is_clip_grad_norm_of_each_lane():
+    """Each lane's gradients clipped at a max norm that is no power of two come out as
+    nn.utils.clip_grad_norm_ leaves a run's (its coefficient rounds twice, see _clip)."""
+    from dronenav_mj.agents.batched_dqn import BatchedDQN
+    from dronenav_mj.agents.dqn import DQNConfig, QNetwork
+
+    k = 64
+    spec = EnvSpec(obs_dim=6, n_actions=4, obs_mode="relative", map_size=10, obs_scale=(1.0,) * 6)
+    learner = BatchedDQN([spec] * k, DQNConfig(max_grad_norm=10.0), list(range(k)))
+    gen = torch.Generator().manual_seed(0)
+    scale = 0.2 + 2 * torch.rand(k, generator=gen)
+    grads = [
+        torch.randn(d.shape, generator=gen) * scale.view(k, *[1] * (d.dim() - 1))
+        for d in learner.data
+    ]
+    net = QNetwork(spec.obs_dim, spec.n_actions, (64, 64), False)
+    want, norms = [], []
+    for j in range(k):
+        for p, g in zip(net.parameters(), grads):
+            p.grad = g[j].clone()
+        norms.append(float(torch.nn.utils.clip_grad_norm_(net.parameters(), 10.0)))
+        want.append([p.grad for p in net.parameters()])
+    assert sum(n > 10.0 for n in norms) > k // 2  # most lanes are clipped
+    learner._clip(grads)
+    for j in range(k):
+        assert all(torch.equal(g[j], w) for g, w in zip(grads, want[j])), j

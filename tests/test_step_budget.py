@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from typing import Any
 
 import pytest
 import torch
@@ -41,10 +42,24 @@ def _cfg(algo: str, seed: int, budget: int, episodes: int = 100_000, **kw) -> Ru
     )
 
 
-def _fit(cfg: RunConfig) -> list[dict]:
+def _fit_run(cfg: RunConfig) -> tuple[list[dict], Any]:
+    """`fit`'s rows and its trained agent."""
     env = env_from_config(cfg)
     agent = make_agent(cfg.algo, EnvSpec.of_env(env), cfg.agent, seed=cfg.seed)
-    return fit(agent, env, cfg.episodes, cfg.seed, max_env_steps=cfg.max_env_steps)
+    return fit(agent, env, cfg.episodes, cfg.seed, max_env_steps=cfg.max_env_steps), agent
+
+
+def _fit(cfg: RunConfig) -> list[dict]:
+    return _fit_run(cfg)[0]
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal states: tensors bit for bit, dicts key by key."""
+    if isinstance(a, torch.Tensor):
+        return isinstance(b, torch.Tensor) and a.dtype == b.dtype and torch.equal(a, b)
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    return a == b
 
 
 def _comparable(rows: list[dict]) -> list[dict]:
@@ -74,16 +89,10 @@ def test_lockstep_lanes_stop_exactly_at_their_budgets(algo):
     rows, agents = fit_lockstep(cfgs, make_learner(cfgs))
     assert [r[-1]["env_steps"] for r in rows] == budgets
     assert all(a is not None for a in agents)
-    # one lane with the budget is `fit` with it, row for row; the logged mean loss of a lane's
-    # last (budget-truncated) episode can differ in its last digits (seen: 3e-9 relative, open),
-    # so it is held to the issue's 1e-6 relative and every other field to equality
-    alone = _comparable(_fit(cfgs[1]))
-    got = _comparable(rows[1])
-    assert [{k: v for k, v in r.items() if k != "loss"} for r in got] == [
-        {k: v for k, v in r.items() if k != "loss"} for r in alone
-    ]
-    for a, b in zip(got, alone):
-        assert a["loss"] == b["loss"] or a["loss"] == pytest.approx(b["loss"], rel=1e-6)
+    # one lane with the budget is `fit` with it, row for row, and ends with its policy
+    alone, agent = _fit_run(cfgs[1])
+    assert _comparable(rows[1]) == _comparable(alone)
+    assert _same(agents[1].state_dict(), agent.state_dict())
 
 
 def test_the_episode_budget_still_applies():

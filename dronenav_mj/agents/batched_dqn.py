@@ -483,8 +483,10 @@ class BatchedDQN:
         """clip_grad_norm_ of each lane on its own gradients (norm of the per-tensor norms)."""
         k = len(grads[0])
         norms = torch.stack([torch.linalg.vector_norm(g.view(k, -1), dim=1) for g in grads], 1)
-        total = torch.linalg.vector_norm(norms, dim=1).numpy()  # float32 math as torch does it
-        coef = torch.from_numpy(np.minimum(self.config.max_grad_norm / (total + 1e-6), 1.0))
+        total = torch.linalg.vector_norm(norms, dim=1)
+        # clip_grad_norm_ writes max_norm / (norm + 1e-6), which torch evaluates as
+        # (norm + 1e-6).reciprocal() * max_norm: two roundings, not a division's one
+        coef = ((total + 1e-6).reciprocal() * self.config.max_grad_norm).clamp_(max=1.0)
         shaped = {d: coef.view(k, *([1] * (d - 1))) for d in {g.dim() for g in grads}}
         torch._foreach_mul_(grads, [shaped[g.dim()] for g in grads])
 
