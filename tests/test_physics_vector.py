@@ -103,14 +103,16 @@ def test_batch_scene_keeps_the_worlds_apart() -> None:
     assert m.nq == 21 and m.nu == 12 and list(scene.drone_bodies) == [1, 2, 3]
     pillars = [g for g in range(m.ngeom) if "pillar" in m.geom(g).name]
     drones = np.flatnonzero(scene.geom_world >= 0)
-    assert len(pillars) == 3 * 4 and len(drones) == 3 * 5
+    assert len(pillars) == 4 and len(drones) == 3 * 5  # one pillar set, shared by the worlds
+
+    def touch(a: int, b: int) -> bool:
+        return bool(
+            m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a]
+        )
+
     for d in drones:
-        for p in pillars:
-            touch = (m.geom_contype[d] & m.geom_conaffinity[p]) or (
-                m.geom_contype[p] & m.geom_conaffinity[d]
-            )
-            same = m.geom(p).name.split("/")[0] == m.geom(d).name.split("/")[0]
-            assert bool(touch) == same
+        assert all(touch(d, p) for p in pillars)
+        assert not any(touch(d, e) for e in drones)
     with pytest.raises(ValueError, match="worlds"):
         build_batch_scene(load_map("physics5"), 32)
 

@@ -12,11 +12,11 @@ ends, exactly as in QuadNavEnv, when it has settled, touched something, tilted p
 reached `max_action_time`; from then on it must not fly, so its state (qpos, qvel, warm start,
 controller integrals, estimate, gust) is saved and it leaves the stepped slots: the copies still
 flying are packed into the lowest slots, and a batch model with no flying copy is not stepped.
-Collisions are read per world: a contact of a copy's drone geom with anything (its world's
-pillars, movers or the floor; other worlds are masked off) ends its action (Python names the
-geoms, `SlotPool.contacts_of`). Only the drone state
-after a step that ends in a contact can differ from QuadNavEnv's in the last bits (about 1e-15,
-from the contact solver), and no output of that step shows it.
+Collisions are read per world: a contact of a copy's drone geom with anything (the pillars,
+which the worlds share, its world's movers or the floor; other drones are masked off) ends its
+action (Python names the geoms, `SlotPool.contacts_of`). Only the drone state after a step that
+ends in a contact can differ from QuadNavEnv's in the last bits (about 1e-15, from the contact
+solver), and no output of that step shows it.
 
 **Physical failure** is per copy: a tilt beyond 80° or a bad state (NaN, infinite or beyond
 1e10, MuJoCo's test) ends the copy's action as truncated with `info["unstable"]`, and a bad state

@@ -2,13 +2,15 @@
 
 Each world is the single-env scene of `sim.scene.build_spec`, attached with the name prefix
 ``w{i}/`` and stripped of what neither moves nor collides (lights, cameras, the goal marker,
-visual-only geoms, textures, materials): its pillars and its drone. World 0's floor is kept and
-shared. The worlds overlap in space, every one at the single env's coordinates, so each drone's
-arithmetic is the single env's to the last bit (floating-point rounding depends on position, so
-offsetting the worlds would not give that). Collision bitmasks keep them apart: world i's pillars
-have contype ``1 << i``, its drone geoms conaffinity ``1 << i`` and contype 0 (drones never touch
-each other), the floor contype every world's bit, so a drone collides only with its own world's
-pillars and the floor. That caps a model at MAX_WORLDS worlds.
+visual-only geoms, textures, materials): its drone. The worlds overlap in space, every one at the
+single env's coordinates, so each drone's arithmetic is the single env's to the last bit
+(floating-point rounding depends on position, so offsetting the worlds would not give that), and
+what does not move is the same in every world: world 0's floor and pillars (or boxes) are kept
+and shared, the other worlds' dropped, which makes mj_step's kinematics and collision pass
+cheaper per drone than one pillar set per world. Collision bitmasks keep the drones apart: world
+i's drone geoms have conaffinity ``1 << i`` and contype 0 (drones never touch each other), the
+floor and the pillars contype every world's bit, so a drone collides with the pillars, its own
+world's movers (contype ``1 << i``) and the floor. That caps a model at MAX_WORLDS worlds.
 
 Layout (checked at build time): world i's free joint is qpos[7i:7i+7] and qvel[6i:6i+6], its
 motors are actuators 4i..4i+3, its drone body is body 1 + i.
@@ -24,7 +26,6 @@ import numpy as np
 
 from dronenav_mj.maps import GridMap, mover_name
 from dronenav_mj.sim.scene import (
-    FLOOR,
     GOAL_BODY,
     Scene,
     SceneConfig,
@@ -68,7 +69,7 @@ def build_batch_scene(grid: GridMap, worlds: int, config: SceneConfig | None = N
     spec.modelname = f"dronenav batch x{worlds} {grid.name or f'{grid.size}x{grid.size}'}"
     spec.option.timestep = cfg.timestep
     for w in range(int(worlds)):
-        child = _world_spec(grid, cfg, w, keep_floor=w == 0, all_bits=(1 << worlds) - 1)
+        child = _world_spec(grid, cfg, w, keep_static=w == 0, all_bits=(1 << worlds) - 1)
         spec.attach(child, prefix=f"w{w}/", frame=spec.worldbody.add_frame())
     _add_world_movers(spec, grid, cfg, int(worlds))
     model = spec.compile()
@@ -93,9 +94,10 @@ def _add_world_movers(spec: mujoco.MjSpec, grid: GridMap, cfg: SceneConfig, worl
 
 
 def _world_spec(
-    grid: GridMap, cfg: SceneConfig, w: int, keep_floor: bool, all_bits: int
+    grid: GridMap, cfg: SceneConfig, w: int, keep_static: bool, all_bits: int
 ) -> mujoco.MjSpec:
-    """The single-env spec reduced to pillars, drone (and floor), with world w's collision bits."""
+    """The single-env spec reduced to the drone, with world w's collision bits (and, if
+    `keep_static`, the floor and pillars that every world collides with)."""
     child = build_spec(grid, cfg)
     for element in [*child.keys, *child.lights, *child.cameras]:
         child.delete(element)
@@ -109,15 +111,12 @@ def _world_spec(
             child.delete(geom)
             continue
         geom.material = ""
-        if geom.name == FLOOR:
-            if not keep_floor:
-                child.delete(geom)
-                continue
-            geom.contype, geom.conaffinity = all_bits, 0
-        elif geom.parent.name == drone_body.name:
+        if geom.parent.name == drone_body.name:
             geom.contype, geom.conaffinity = 0, bit
+        elif keep_static:
+            geom.contype, geom.conaffinity = all_bits, 0
         else:
-            geom.contype, geom.conaffinity = bit, 0
+            child.delete(geom)
     for element in [*child.materials, *child.textures]:
         child.delete(element)
     return child
