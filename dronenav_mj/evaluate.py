@@ -202,6 +202,69 @@ def evaluate(
     return summarize(results)
 
 
+def evaluate_nets(
+    envs: Sequence[gym.Env],
+    nets: Sequence[list[tuple[np.ndarray, np.ndarray]]],
+    pairs: Sequence[Sequence[tuple[Cell, Cell]] | None],
+    seed: int = 0,
+) -> list[list[dict[str, Any]]]:
+    """Greedy episodes of Q-nets (agents.dqn.NumpyGreedy layers), net j on envs[j] as
+    `evaluate(envs[j], its policy, len(pairs[j]) or 1, seed, pairs[j])` runs them, all nets
+    acting in one batched forward per step (agents.dqn.stacked_greedy, NumpyGreedy's numbers);
+    per net its episodes' outcome, success, collision, return and length, as rollout gives
+    them. The envs must be distinct objects."""
+    from dronenav_mj.agents.dqn import stacked_greedy
+
+    b = len(envs)
+    stacked = [
+        (np.stack([net[i][0] for net in nets]), np.stack([net[i][1] for net in nets]))
+        for i in range(len(nets[0]))
+    ]
+    obs = np.zeros((b, *stacked[0][0].shape[2:]), dtype=np.float32)
+    results: list[list[dict[str, Any]]] = [[] for _ in range(b)]
+    total, length = np.zeros(b), np.zeros(b, dtype=np.int64)
+
+    def reset(j: int) -> bool:
+        episode, todo = len(results[j]), pairs[j]
+        if episode >= (len(todo) if todo else 1):
+            return False
+        options = (
+            {"start": tuple(todo[episode][0]), "goal": tuple(todo[episode][1])} if todo else None
+        )
+        obs[j] = envs[j].reset(seed=seed if episode == 0 else None, options=options)[0]
+        total[j], length[j] = 0.0, 0
+        return True
+
+    live = [j for j in range(b) if reset(j)]
+    nets_live, count = stacked, b
+    while live:
+        if len(live) != count:  # an evaluation is over: drop its net from the batch
+            nets_live, count = [(w[live], c[live]) for w, c in stacked], len(live)
+        actions = np.zeros(b, dtype=np.int64)
+        actions[live] = stacked_greedy(nets_live, obs if count == b else obs[live])
+        still = []
+        for j in live:
+            obs[j], reward, terminated, truncated, info = envs[j].step(int(actions[j]))
+            total[j] += float(reward)
+            length[j] += 1
+            if not (terminated or truncated):
+                still.append(j)
+                continue
+            results[j].append(
+                {
+                    "outcome": episode_outcome(info, truncated),
+                    "success": bool(info.get("is_success")),
+                    "collision": bool(info.get("collision")),
+                    "return": float(total[j]),
+                    "length": int(length[j]),
+                }
+            )
+            if reset(j):
+                still.append(j)
+        live = still
+    return results
+
+
 def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
     """Rates and means of a list of rollouts."""
     n = len(results)

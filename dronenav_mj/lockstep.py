@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import shutil
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
@@ -32,9 +33,27 @@ from dronenav_mj.train import (
     write_json,
 )
 
-LaneHook = Callable[[int, dict[str, Any], Callable[[], Any]], None]
-"""Called as hook(run index, metrics row, agent) after each finished episode; `agent()` builds
-the run's agent as it is now (an ordinary Agent; call it during the hook only)."""
+LaneHook = Callable[[int, dict[str, Any], "Lane"], None]
+"""Called as hook(run index, metrics row, lane) after each finished episode; `lane()` builds
+the run's agent as it is now (an ordinary Agent; use the lane during the hook only)."""
+
+
+class Lane:
+    """A run's lane of the learner as a LaneHook sees it: calling it builds the run's agent as
+    it is now; `greedy_layers()` copies its greedy Q-net layers (None for a learner without
+    one), which agents.dqn.stacked_greedy scores with other lanes' in one batch."""
+
+    def __init__(self, learner: Any, pos: int) -> None:
+        self.learner, self.pos = learner, pos
+
+    def __call__(self) -> Any:
+        return self.learner.lane_agent(self.pos)
+
+    def greedy_layers(self) -> list[tuple[np.ndarray, np.ndarray]] | None:
+        """The lane's greedy layers now (copies), or None."""
+        layers = getattr(self.learner, "greedy_layers", None)
+        return None if layers is None else layers(self.pos)
+
 
 DQN_ALGOS = ("dqn", "double-dqn", "dueling-dqn")
 TABULAR_ALGOS = ("qlearning",)
@@ -279,7 +298,7 @@ def fit_lockstep(
                 )
                 rows[i].append(row)
                 if on_episode is not None:
-                    on_episode(i, row, lambda pos=int(pos): learner.lane_agent(pos))
+                    on_episode(i, row, Lane(learner, int(pos)))
                 ret[i], length[i], off[i] = 0.0, 0, 0
                 bar.update(1)
                 if len(rows[i]) >= budget[i] or env_steps[i] >= step_budget[i]:
@@ -308,9 +327,13 @@ def train_group(
     progress: bool = True,
     on_episode: LaneHook | None = None,
     tensorboard: bool | None = None,
+    hold: Callable[[dict[str, Any]], bool] | None = None,
 ) -> list[dict[str, Any]]:
     """Train runs in lockstep and write each one's run directory, as train_run does
-    (`tensorboard` as there: None writes event files when TensorBoard is installed)."""
+    (`tensorboard` as there: None writes event files when TensorBoard is installed).
+
+    `hold(row)` is True while `on_episode` has yet to fill in that row (an evaluation it runs
+    later, batched with other lanes'): the run's live log waits for it, rows in order."""
     from dronenav_mj import __version__
     from dronenav_mj.maps import load_map
 
@@ -335,15 +358,23 @@ def train_group(
             config["version"] = __version__
             write_json(tmp / "config.json", config)
         logs = [RunLog(tmp, [], tensorboard) for tmp in tmps]
+        waiting: list[deque[dict[str, Any]]] = [deque() for _ in cfgs]
 
-        def logged(i: int, row: dict[str, Any], agent: Any) -> None:
+        def release(ready: Callable[[dict[str, Any]], bool]) -> None:
+            for log, queue in zip(logs, waiting):
+                while queue and ready(queue[0]):
+                    log.episode(queue.popleft())
+
+        def logged(i: int, row: dict[str, Any], lane: Lane) -> None:
             if on_episode is not None:
-                on_episode(i, row, agent)
-            logs[i].episode(row)
+                on_episode(i, row, lane)
+            waiting[i].append(row)
+            release(lambda r: hold is None or not hold(r))
 
         t0 = time.perf_counter()
         try:
             rows, agents = fit_lockstep(cfgs, learner, logged, progress)
+            release(lambda r: True)
         finally:
             for log in logs:
                 log.close()

@@ -25,7 +25,7 @@ import torch
 import torch.nn.functional as F
 
 from dronenav_mj.agents.base import EnvSpec
-from dronenav_mj.agents.dqn import DQNAgent, DQNConfig, QNetwork
+from dronenav_mj.agents.dqn import DQNAgent, DQNConfig, QNetwork, stacked_greedy
 from dronenav_mj.agents.lane_random import LaneIntegers
 from dronenav_mj.agents.replay import (
     NStepAccumulator,
@@ -343,13 +343,20 @@ class BatchedDQN:
     def greedy(self, obs: np.ndarray, lanes: np.ndarray | None = None) -> np.ndarray:
         """argmax_a Q(obs_j, a) of every lane j (obs: (K, obs_dim)), as NumpyGreedy computes it;
         with `lanes`, of those lanes only (obs: one row per lane named)."""
-        h = np.asarray(obs, dtype=np.float32)
-        layers = self._np if lanes is None else [w[lanes] for w in self._np]
+        weights = self._np if lanes is None else [w[lanes] for w in self._np]
+        return stacked_greedy(self._greedy_path(weights), obs)
+
+    def _greedy_path(self, weights: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The (weight, bias) pairs the greedy action needs, NumpyGreedy's layers: the hidden
+        layers, then the head (a dueling net's advantages: they have the argmax of Q)."""
         n = self._n_hidden
-        for i in range(n):
-            h = np.maximum((layers[2 * i] * h[:, None, :]).sum(axis=2) + layers[2 * i + 1], 0.0)
-        w, b = (layers[-2], layers[-1])  # head, or the advantages of a dueling net
-        return np.argmax((w * h[:, None, :]).sum(axis=2) + b, axis=1)
+        return [(weights[2 * i], weights[2 * i + 1]) for i in range(n)] + [
+            (weights[-2], weights[-1])
+        ]
+
+    def greedy_layers(self, j: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Copies of lane j's greedy layers (NumpyGreedy's), to score with stacked_greedy."""
+        return [(w.copy(), b.copy()) for w, b in self._greedy_path([x[j] for x in self._np])]
 
     def act(self, obs: np.ndarray, explore: bool = True) -> np.ndarray:
         """ε-greedy actions of all lanes, each drawn from its own run's RNG (the greedy action

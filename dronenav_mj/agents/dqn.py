@@ -200,6 +200,17 @@ def _matvec(w: np.ndarray, h: np.ndarray) -> np.ndarray:
     return (w * h).sum(axis=1)
 
 
+def stacked_greedy(layers: list[tuple[np.ndarray, np.ndarray]], obs: np.ndarray) -> np.ndarray:
+    """argmax_a Q(obs_j, a) of B nets at once: `layers` as NumpyGreedy's with a leading net
+    axis (weights (B, out, in), biases (B, out)), `obs` (B, obs_dim). Row j is NumpyGreedy's
+    action of net j: the same products, summed row by row in the same order."""
+    h = np.asarray(obs, dtype=np.float32)
+    for w, b in layers[:-1]:
+        h = np.maximum((w * h[:, None, :]).sum(axis=2) + b, 0.0)
+    w, b = layers[-1]
+    return np.argmax((w * h[:, None, :]).sum(axis=2) + b, axis=1)
+
+
 def td_target(
     q_next_target: torch.Tensor,
     rewards: torch.Tensor,

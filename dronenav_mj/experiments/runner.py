@@ -163,22 +163,107 @@ def _greedy_hook(
     if not eval_every and not every_steps:
         return None, lambda: None
     eval_env = env_from_config(cfg, start_goal="fixed")
-    pairs = [(tuple(s), tuple(g)) for s, g in curve_pairs] if curve_pairs else None
+    pairs = _curve_pairs(curve_pairs)
 
     def on_episode(row: dict[str, Any], agent: Any) -> None:
         row["greedy_success"] = math.nan
-        steps = row["env_steps"]
-        if every_steps:
-            due = steps // every_steps > (steps - row["length"]) // every_steps
-        else:
-            due = row["episode"] % eval_every == 0
-        if due:
+        if _due(row, eval_every, every_steps):
             if callable(agent) and not hasattr(agent, "act"):
                 agent = agent()  # a lockstep lane hands over a factory
             res = evaluate(eval_env, agent_policy(agent), len(pairs) if pairs else 1, 0, pairs)
             row["greedy_success"] = float(res["success_rate"] == 1.0)
 
     return on_episode, eval_env.close
+
+
+def _curve_pairs(curve_pairs: list | None) -> list[tuple[tuple, tuple]] | None:
+    return [(tuple(s), tuple(g)) for s, g in curve_pairs] if curve_pairs else None
+
+
+def _due(row: dict[str, Any], eval_every: int, every_steps: int) -> bool:
+    """Whether the curve's greedy evaluation follows this episode (see _greedy_hook)."""
+    steps = row["env_steps"]
+    if every_steps:
+        return steps // every_steps > (steps - row["length"]) // every_steps
+    return bool(eval_every) and row["episode"] % eval_every == 0
+
+
+class GroupCurves:
+    """The periodic greedy evaluations of a lockstep group's trials, batched over lanes.
+
+    Each trial's evaluations are due after the same episodes as _greedy_hook's; at that
+    moment its lane's greedy layers are copied, and once as many evaluations wait as the
+    group has unfinished lanes (or its last lane has finished) they all run at once
+    (evaluate.evaluate_nets: one forward for every waiting evaluation per step, each on its
+    own env), giving each row the `greedy_success` _greedy_hook gives it. `hold(row)` tells
+    train_group which rows are still waiting. Lanes without greedy layers (Q-learning) are
+    evaluated at once, as _greedy_hook does.
+    """
+
+    def __init__(self, cfgs: list[Any], trials: list[Trial]) -> None:
+        self.cfgs, self.trials = cfgs, trials
+        self.pairs = [_curve_pairs(t.curve_pairs) for t in trials]
+        self.envs: list[list[Any]] = [[] for _ in trials]
+        """Each lane's eval envs; a lane with several waiting evaluations uses several."""
+        self.waiting: list[tuple[int, dict[str, Any], list]] = []
+        self.open = set(range(len(trials)))
+
+    def _env(self, lane: int, n: int) -> Any:
+        """The lane's n-th eval env (made on first need)."""
+        from dronenav_mj.train import env_from_config
+
+        envs = self.envs[lane]
+        while len(envs) <= n:
+            envs.append(env_from_config(self.cfgs[lane], start_goal="fixed"))
+        return envs[n]
+
+    def __call__(self, lane: int, row: dict[str, Any], agent: Any) -> None:
+        trial, cfg = self.trials[lane], self.cfgs[lane]
+        if trial.eval_every or trial.eval_every_steps:
+            row["greedy_success"] = math.nan
+        if _due(row, trial.eval_every, trial.eval_every_steps):
+            layers = agent.greedy_layers()
+            if layers is None:
+                from dronenav_mj.evaluate import agent_policy, evaluate
+
+                pairs = self.pairs[lane]
+                res = evaluate(
+                    self._env(lane, 0), agent_policy(agent()), len(pairs) if pairs else 1, 0, pairs
+                )
+                row["greedy_success"] = float(res["success_rate"] == 1.0)
+            else:
+                self.waiting.append((lane, row, layers))
+        budget_spent = cfg.max_env_steps and row["env_steps"] >= cfg.max_env_steps
+        if row["episode"] >= cfg.episodes or budget_spent:
+            self.open.discard(lane)
+        if self.waiting and len(self.waiting) >= len(self.open):
+            self.flush()
+
+    def hold(self, row: dict[str, Any]) -> bool:
+        """Whether this row waits for its evaluation."""
+        return any(r is row for _, r, _ in self.waiting)
+
+    def flush(self) -> None:
+        """Run every waiting evaluation."""
+        from dronenav_mj.evaluate import evaluate_nets
+
+        waiting, self.waiting = self.waiting, []
+        used: dict[int, int] = {}
+        envs = []
+        for lane, _, _ in waiting:
+            envs.append(self._env(lane, used.get(lane, 0)))
+            used[lane] = used.get(lane, 0) + 1
+        episodes = evaluate_nets(
+            envs, [layers for _, _, layers in waiting], [self.pairs[lane] for lane, _, _ in waiting]
+        )
+        for (_, row, _), done in zip(waiting, episodes):
+            row["greedy_success"] = float(all(e["success"] for e in done))
+
+    def close(self) -> None:
+        """Close the eval envs."""
+        for envs in self.envs:
+            for env in envs:
+                env.close()
 
 
 def _train_ours(
@@ -297,34 +382,23 @@ def run_group(trial_dicts: list[dict[str, Any]], out_dir: str) -> list[dict[str,
     try:
         cfgs = {i: _trial_config(trials[i]) for i in todo}
         need = [i for i in todo if not (root / trials[i].name / "agent.pt").is_file()]
-        hooks = {
-            i: _greedy_hook(
-                cfgs[i], trials[i].eval_every, trials[i].curve_pairs, trials[i].eval_every_steps
-            )
-            for i in need
-        }
+        curves = GroupCurves([cfgs[i] for i in need], [trials[i] for i in need])
         try:
             for i in need:
                 for stale in (root / trials[i].name, partial_dir(root / trials[i].name)):
                     if stale.exists():
                         shutil.rmtree(stale)
-
-            def on_episode(lane: int, row: dict[str, Any], agent: Any) -> None:
-                hook = hooks[need[lane]][0]
-                if hook is not None:
-                    hook(row, agent)
-
             if need:
                 train_group(
                     [cfgs[i] for i in need],
                     [root / trials[i].name for i in need],
                     progress=False,
-                    on_episode=on_episode,
+                    on_episode=curves,
                     tensorboard=trials[need[0]].tensorboard,
+                    hold=curves.hold,
                 )
         finally:
-            for _, close in hooks.values():
-                close()
+            curves.close()
     except Exception as exc:  # the group's trials are recorded as failed; others go on
         for i in todo:
             results[i] = _error(trials[i].name, trials[i].tags, exc)
