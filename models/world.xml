@@ -5,6 +5,7 @@
   <visual>
     <headlight diffuse="0.5 0.5 0.5" ambient="0.3 0.3 0.3" specular="0 0 0"/>
     <global azimuth="-120" elevation="-35" offwidth="1280" offheight="720"/>
+    <quality numstacks="8"/>
   </visual>
 
   <asset>

@@ -224,7 +224,9 @@ def build_spec(grid: GridMap, config: SceneConfig | None = None) -> mujoco.MjSpe
     world.add_geom(
         name=FLOOR,
         type=mujoco.mjtGeom.mjGEOM_PLANE,
-        size=[floor_half, floor_half, 0.05],
+        # the third size only spaces the plane's render grid: one square a cell draws the same
+        # picture as finer ones, which cost llvmpipe 40% of a frame
+        size=[floor_half, floor_half, cfg.cell_size],
         pos=[floor_c, floor_c, 0.0],
         material="floor",
     )
