@@ -345,3 +345,13 @@ def test_cf2_drag_ground_effect_noise_and_peer_rates_replay_single_envs_exactly(
     actions = np.random.default_rng(6).integers(0, 4, size=(8, 3))
     replay(vec, singles, actions, seed=31)
     assert np.abs(vec._integral).max() > 0  # the horizontal integrals took part
+
+
+def test_lanes_deal_long_and_short_flights_alike() -> None:
+    vec = QuadNavVectorEnv(8, "physics5", worlds_per_model=2, threads=2)
+    length = np.array([0, 3, 1, 3, 1, 0, 3, 3])
+    parts = vec._flight.deal(length)
+    assert sorted(np.concatenate(parts).tolist()) == list(range(8))
+    assert [p.size for p in parts] == vec._flight.shares(8)
+    assert [sorted(length[p].tolist()) for p in parts] == [[0, 1, 3, 3]] * 2
+    vec.close()

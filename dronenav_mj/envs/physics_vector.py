@@ -445,8 +445,12 @@ class QuadNavVectorEnv(NavVectorEnv):
                 flight_altitude(cell, self.scene.single.config),
             )
             befores.append(before)
+        # a guess of each flight's length for dealing the copies over the lanes: a refused
+        # move holds for the whole time, a flight into a pillar ends at it, others settle
+        length = 2 * hold + np.array([c not in self.grid.obstacles for c in targets])
         states = CopyStates(*(getattr(self, "_" + name) for name in CopyStates._fields))
-        flights = self._flight.fly(states, fly, target, hold, befores, self._rngs, self._fresh)  # type: ignore[arg-type]
+        rngs: list[np.random.Generator] = self._rngs  # type: ignore[assignment]
+        flights = self._flight.fly(states, fly, target, hold, befores, rngs, self._fresh, length)
         self._physics_steps[fly] += [f.ticks * self.substeps for f in flights]
         sim_time = self._sim_time(self._physics_steps[fly])
         cfg, single = self.task.reward, self.scene.single

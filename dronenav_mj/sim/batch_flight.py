@@ -7,7 +7,8 @@ the ticks run compiled (`sim.batch_kernel.fly_pool`, the per-drone arithmetic of
 substeps)` per batch model that holds one (`sim.batch_slots`). `Lanes` splits the copies over
 several BatchFlights, one thread each, with batch models of their own (B = 8 on 2 cores is 2
 lanes of one 4-world model): a lane flies its copies' whole actions without the GIL, so the
-lanes run on every core at once and meet once a vector step. A copy's action
+lanes run on every core at once and meet once a vector step (the env deals the copies so that
+every lane gets a like mix of long and short flights, `Lanes.deal`). A copy's action
 ends, exactly as in QuadNavEnv, when it has settled, touched something, tilted past 80° or
 reached `max_action_time`; from then on it must not fly, so its state (qpos, qvel, warm start,
 controller integrals, estimate, gust) is saved and it leaves the stepped slots: the copies still
@@ -237,6 +238,25 @@ class Lanes:
             raise ValueError(f"{n} copies do not fit the lanes' {n - left} slots")
         return out
 
+    def deal(self, length: np.ndarray) -> list[np.ndarray]:
+        """Which of n copies each lane flies (indices into 0..n-1, as many as `shares` says):
+        sorted by `length` (a guess of each copy's flight length, longest first) and dealt
+        round and back (lane 0, 1, .., 1, 0, ..), so that every lane gets a like mix of long
+        and short flights and the lanes end together; a lane's long flights fill its lowest
+        slots, which the short ones, ending first, leave without a move."""
+        shares = self.shares(length.size)
+        order = np.argsort(-length, kind="stable").tolist()
+        lanes: list[list[int]] = [[] for _ in shares]
+        turn = list(range(len(shares)))
+        i = 0
+        while i < len(order):
+            for lane in turn:
+                if i < len(order) and len(lanes[lane]) < shares[lane]:
+                    lanes[lane].append(order[i])
+                    i += 1
+            turn.reverse()
+        return [np.array(part, dtype=np.intp) for part in lanes]
+
     def fly(
         self,
         states: CopyStates,
@@ -246,28 +266,36 @@ class Lanes:
         starts: list[Cell],
         rngs: list[np.random.Generator],
         fresh_contacts: list[tuple[int, int] | None],
+        length: np.ndarray | None = None,
     ) -> list[Flight]:
-        """BatchFlight.fly of `copies`, split over the lanes; their flights in order."""
-        cuts = np.cumsum([0, *self.shares(copies.size)]).tolist()
-        jobs = [
-            (lane, slice(lo, hi))
-            for lane, lo, hi in zip(self.lanes, cuts[:-1], cuts[1:], strict=True)
-            if hi > lo
-        ]
+        """BatchFlight.fly of `copies`, split over the lanes (`deal` by `length` when given,
+        else in runs); their flights in order."""
+        if length is None or len(self.lanes) == 1:
+            cuts = np.cumsum([0, *self.shares(copies.size)]).tolist()
+            parts = [np.arange(lo, hi) for lo, hi in zip(cuts[:-1], cuts[1:], strict=True)]
+        else:
+            parts = self.deal(length)
+        jobs = [(lane, part) for lane, part in zip(self.lanes, parts, strict=True) if part.size]
 
-        def run(lane: BatchFlight, part: slice) -> list[Flight]:
+        def run(lane: BatchFlight, part: np.ndarray) -> list[Flight]:
+            own = [starts[j] for j in part.tolist()]
             return lane.fly(
-                states, copies[part], target[part], hold[part], starts[part], rngs, fresh_contacts
+                states, copies[part], target[part], hold[part], own, rngs, fresh_contacts
             )
 
         if self._executor is None or len(jobs) == 1:
-            return [f for lane, part in jobs for f in run(lane, part)]
-        futures = [self._executor.submit(run, lane, part) for lane, part in jobs[1:]]
-        try:
-            flights = run(*jobs[0])
-        finally:
-            rest = [future.result() for future in futures]  # all lanes end before an error leaves
-        return flights + [f for part in rest for f in part]
+            results = [run(lane, part) for lane, part in jobs]
+        else:
+            futures = [self._executor.submit(run, lane, part) for lane, part in jobs[1:]]
+            try:
+                results = [run(*jobs[0])]
+            finally:  # all lanes end before an error leaves
+                results += [future.result() for future in futures]
+        flights: list[Flight | None] = [None] * copies.size
+        for (_, part), done in zip(jobs, results, strict=True):
+            for j, flight in zip(part.tolist(), done, strict=True):
+                flights[j] = flight
+        return flights  # type: ignore[return-value]
 
     def close(self) -> None:
         """Stop the lanes' threads."""
