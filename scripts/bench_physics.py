@@ -6,6 +6,7 @@ scene, the drone hovering on constant controls. The env flies the A* path of pap
 again (resets included). Both are measured in alternating slices, by default on this process's
 CPU time (`--clock cpu`) so that other load on a shared machine does not skew the figures;
 `--clock wall` measures wall time. `env_vs_raw_cost` = raw steps/s ÷ env steps/s (goal: ≤ 1.2).
+`--mute-timers` runs both with MuJoCo's stage timers muted (`sim.mjc.mute_timers`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import mujoco
 
 from dronenav_mj.envs.physics import QuadNavEnv
 from dronenav_mj.maps import astar_path, path_actions
+from dronenav_mj.sim.mjc import mute_timers
 
 RAW_BATCH = 2000
 CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
@@ -75,9 +77,14 @@ def main(argv: list[str] | None = None) -> dict[str, float | str]:
     parser.add_argument("--slices", type=int, default=10, help="alternations of raw and env")
     parser.add_argument("--clock", choices=sorted(CLOCKS), default="cpu", help="time base")
     parser.add_argument("--json", type=Path, default=None, help="write the figures here")
+    parser.add_argument(
+        "--mute-timers", action="store_true", help="MuJoCo's stage timers off (sim.mjc.mute_timers)"
+    )
     args = parser.parse_args(argv)
     if args.seconds <= 0 or args.slices < 1:
         parser.error("--seconds must be > 0 and --slices >= 1")
+    if args.mute_timers:
+        mute_timers()
 
     clock = CLOCKS[args.clock]
     env = QuadNavEnv(args.map)

@@ -16,6 +16,7 @@ against raw `mj_step` (5 substeps per call, constant hover controls) on the vect
 batch models in this thread. Its measurements run interleaved, `--seconds` each, once per round
 (`--rounds`, default 5), and its figures are medians over the rounds, the ratios medians of each
 round's ratio to that round's single env (`batched_physics_vs_single_per_round` lists them).
+`--mute-timers` runs every section with MuJoCo's stage timers muted (`sim.mjc.mute_timers`).
 """
 
 from __future__ import annotations
@@ -357,10 +358,21 @@ def main() -> None:
     parser.add_argument(
         "--rounds", type=int, default=ROUNDS, help="interleaved rounds of batched_physics"
     )
+    parser.add_argument(
+        "--mute-timers", action="store_true", help="MuJoCo's stage timers off (sim.mjc.mute_timers)"
+    )
     args = parser.parse_args()
     if args.rounds < 1:
         parser.error("--rounds must be >= 1")
-    result: dict = {"load_average_1m": os.getloadavg()[0], "cpu_count": os.cpu_count()}
+    if args.mute_timers:
+        from dronenav_mj.sim.mjc import mute_timers
+
+        mute_timers()
+    result: dict = {
+        "load_average_1m": os.getloadavg()[0],
+        "cpu_count": os.cpu_count(),
+        "mute_timers": args.mute_timers,
+    }
     for name in args.sections:
         run, show = SECTIONS[name]
         figures = run(args.seconds, args.rounds)

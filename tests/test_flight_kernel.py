@@ -22,7 +22,7 @@ from dronenav_mj.sim import control, rules
 from dronenav_mj.sim import flight_kernel as kernel
 from dronenav_mj.sim.batch_control import BatchQuadController
 from dronenav_mj.sim.control import ControlGains, QuadController, RowLaw, law_constants
-from dronenav_mj.sim.mjc import scalar_views
+from dronenav_mj.sim.mjc import mute_timers, scalar_views
 from dronenav_mj.sim.rules import Flight
 
 
@@ -277,3 +277,22 @@ def test_scalar_views_follow_ncon_and_time() -> None:
     assert ncon[0] == env.data.ncon > 0
     _, _, _, _, info = env.step(mdp.UP)
     assert info["collision"] and info["collision_with"] is not None
+
+
+def test_muted_timers_fly_the_same_and_read_no_clock() -> None:
+    actions = path_actions(astar_path(QuadNavEnv("physics5").grid))
+    timed = flights(QuadNavEnv, actions, map="physics5")
+    mute_timers()
+    try:
+        muted = flights(QuadNavEnv, actions, map="physics5")
+        env = QuadNavEnv("physics5")
+        env.reset(seed=0)
+        env.step(actions[0])
+        step = env.data.timer[mujoco.mjtTimer.mjTIMER_STEP]
+        assert step.number > 0 and step.duration == 0.0
+    finally:
+        mute_timers(False)
+    assert_same_steps(timed, muted)
+    env.reset(seed=0)
+    env.step(actions[0])
+    assert env.data.timer[mujoco.mjtTimer.mjTIMER_STEP].duration > 0.0

@@ -5,6 +5,10 @@ calls `MJ_STEP(model_address, data_address)` without the GIL (an external symbol
 library, so that numba can cache the code that calls it). The scalar fields a loop reads
 (`ncon`, `time`) have no numpy view in the bindings, so `scalar_views` makes them: one-element
 arrays over the struct, at offsets found (and checked) once per process on a tiny model.
+
+`mute_timers` stops MuJoCo's stage timers (`data.timer`) from reading the clock, which MuJoCo
+4.x does some thirty times a step: on this project's VM that is a third of a single drone's
+mj_step. It is a process-wide switch, off unless called; the physics is the same either way.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 from llvmlite import binding as llvm
-from numba import types
+from numba import cfunc, types
 
 _LIBRARY = next(Path(mujoco.__file__).parent.glob("libmujoco.so*"), None)
 if _LIBRARY is None:  # pragma: no cover - every mujoco wheel ships it beside the bindings
@@ -70,3 +74,15 @@ def scalar_views(data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
     n = np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(data._address + ncon))
     t = np.ctypeslib.as_array((ctypes.c_double * 1).from_address(data._address + time))
     return n, t
+
+
+@cfunc(types.float64())
+def _no_clock() -> float:
+    """A clock that stands still: what MuJoCo's timers read when muted."""
+    return 0.0
+
+
+def mute_timers(mute: bool = True) -> None:
+    """Mute (or, with False, restore) MuJoCo's stage timers for the whole process: with them
+    muted, `data.timer[...].duration` stays 0 (the counts still run)."""
+    mujoco.set_mjcb_time(_no_clock.ctypes if mute else None)
