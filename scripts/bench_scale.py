@@ -13,7 +13,9 @@ Section `batched_physics`: physics steps/s (summed over the copies: every copy's
 QuadNavEnv under the same policy (`batched_physics_vs_single`: wall-clock ratio per B, the vector
 env stepping its models on every core; `batched_physics_1thread_vs_single`: on one thread), and
 against raw `mj_step` (5 substeps per call, constant hover controls) on the vector env's own
-batch models in this thread. Its measurements run interleaved, `--seconds` each, once per round
+batch models in this thread, and on the largest B's models split over every CPU
+(`raw_mj_step_threads_vs_one`: what a second core gives bare MuJoCo, the ceiling of the vector
+env's threads). Its measurements run interleaved, `--seconds` each, once per round
 (`--rounds`, default 5), and its figures are medians over the rounds, the ratios medians of each
 round's ratio to that round's single env (`batched_physics_vs_single_per_round` lists them).
 `--mute-timers` runs every section with MuJoCo's stage timers muted (`sim.mjc.mute_timers`).
@@ -202,6 +204,52 @@ def raw_mj_step_chunk(num_envs: int, map: str = PHYSICS_MAP) -> Callable[[], int
     return run_chunk
 
 
+def raw_threads_chunk(num_envs: int, map: str = PHYSICS_MAP) -> tuple[Callable[[], int], int]:
+    """raw_mj_step_chunk's ticks with the models split over every CPU, one thread each, mj_step
+    called without the GIL (sim.mjc.MJ_STEP): what the cores give bare MuJoCo at once."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from numba import njit
+
+    from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
+    from dronenav_mj.sim.mjc import MJ_STEP
+
+    @njit(nogil=True)
+    def step_models(models: np.ndarray, datas: np.ndarray, steps: int) -> None:
+        for _ in range(steps):
+            for c in range(models.size):
+                MJ_STEP(models[c], datas[c])
+
+    env = QuadNavVectorEnv(num_envs, map)
+    env.reset(seed=0)
+    pairs = env.batch_models
+    for model, data in pairs:
+        data.qpos[:] = np.tile(env.qpos[0], model.nu // 4)
+        data.qvel[:] = 0.0
+        data.ctrl[:] = np.tile(env.controller.hover_forces(), model.nu // 4)
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else 1
+    threads = max(1, min(cpus, len(pairs)))
+    shares = [pairs[i::threads] for i in range(threads)]
+    addresses = [
+        (
+            np.array([m._address for m, _ in share], dtype=np.int64),
+            np.array([d._address for _, d in share], dtype=np.int64),
+        )
+        for share in shares
+    ]
+    drones = sum(model.nu // 4 for model, _ in pairs)
+    ticks, substeps = 20, env.substeps
+    pool = ThreadPoolExecutor(threads)
+
+    def run_chunk(keep: object = (env, pairs)) -> int:  # the models live as long as their addresses
+        futures = [pool.submit(step_models, m, d, ticks * substeps) for m, d in addresses]
+        for future in futures:
+            future.result()
+        return ticks * substeps * drones
+
+    return run_chunk, threads
+
+
 def bench_batched_physics(
     seconds: float = 1.0, sizes: tuple[int, ...] = PHYSICS_SIZES, rounds: int = ROUNDS
 ) -> dict:
@@ -218,6 +266,7 @@ def bench_batched_physics(
         chunks[f"batched {b}"], lanes[str(b)] = batched_physics_chunk(b)
         chunks[f"1thread {b}"], _ = batched_physics_chunk(b, threads=1)
         chunks[f"raw {b}"] = raw_mj_step_chunk(b)
+    chunks[f"raw threads {max(sizes)}"], raw_threads = raw_threads_chunk(max(sizes))
     for run_chunk in chunks.values():
         run_chunk()  # warm-up (and compilation)
     walls: dict[str, list[float]] = {name: [] for name in chunks}
@@ -255,6 +304,13 @@ def bench_batched_physics(
         "single_physics_cpu_steps_per_s": median("single", cpus),
         "batched_physics_cpu_steps_per_s": {str(b): median(f"batched {b}", cpus) for b in sizes},
         "raw_mj_step_cpu_per_s": {str(b): median(f"raw {b}", cpus) for b in sizes},
+        "raw_mj_step_threads": raw_threads,
+        "raw_mj_step_threads_per_s": {str(max(sizes)): median(f"raw threads {max(sizes)}")},
+        "raw_mj_step_threads_vs_one": {
+            str(max(sizes)): float(
+                np.median(np.divide(walls[f"raw threads {max(sizes)}"], walls[f"raw {max(sizes)}"]))
+            )
+        },
         "batched_physics_1thread_steps_per_s": {str(b): median(f"1thread {b}") for b in sizes},
         "batched_physics_1thread_cpu_steps_per_s": {
             str(b): median(f"1thread {b}", cpus) for b in sizes
@@ -295,6 +351,10 @@ def print_batched_physics(result: dict) -> None:
         print(
             f"{f'raw mj_step, B={b} models':<30} {rate:>12,.0f} {cpu:>12,.0f} {cpu / single_cpu:>13.2f}x"
         )
+    n = result["raw_mj_step_threads"]
+    for b, rate in result["raw_mj_step_threads_per_s"].items():
+        ratio = result["raw_mj_step_threads_vs_one"][b]
+        print(f"{f'  the same on {n} threads':<30} {rate:>12,.0f} (wall: {ratio:.2f}x one thread)")
 
 
 SWEEP_TOML = """\
