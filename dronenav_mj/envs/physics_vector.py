@@ -454,6 +454,7 @@ class QuadNavVectorEnv(NavVectorEnv):
         self._physics_steps[fly] += [f.ticks * self.substeps for f in flights]
         sim_time = self._sim_time(self._physics_steps[fly])
         cfg, single = self.task.reward, self.scene.single
+        rows, afters = [], []
         for j, (i, done) in enumerate(zip(fly.tolist(), flights, strict=True)):
             before, goal = befores[j], self._goals[i]
             outcome, after = rules.flight_outcome(
@@ -481,15 +482,18 @@ class QuadNavVectorEnv(NavVectorEnv):
                 done, outcome, after, self.grid.obstacles, self._mover_geoms
             )
             obs[i] = self._observe(i, after, measured)
-            row = {
-                **step_info,
-                **rules.flight_info(done, self.substeps, self.control_dt, single.geom_name),
-            }
-            for key in STEP_KEYS:
-                values[key][i] = row[key]
-            every["cell"][i] = after
-            every["distance"][i] = step_info["distance"]
-            every["sim_time"][i] = sim_time[j]
+            rows.append(
+                {
+                    **step_info,
+                    **rules.flight_info(done, self.substeps, self.control_dt, single.geom_name),
+                }
+            )
+            afters.append(after)
+        for key in STEP_KEYS:
+            values[key][fly] = [row[key] for row in rows]
+        every["cell"][fly] = afters
+        every["distance"][fly] = [row["distance"] for row in rows]
+        every["sim_time"][fly] = sim_time
 
     # ------------------------------------------------------------ observation and info
 

@@ -128,8 +128,10 @@ class BatchFlight:
         n0 = copies.size
         t_max = self.max_ticks
         pool, p = self.pool, self.params
-        # each copy's draws from its own generator, in rules.draw_flight's order
-        draws = [rules.draw_flight(rngs[i], p, self.control_dt, t_max) for i in copies.tolist()]
+        # each copy's draws from its own generator, in rules.draw_flight's order (none undisturbed)
+        draws = []
+        if p.sensor_noise or p.gust:
+            draws = [rules.draw_flight(rngs[i], p, self.control_dt, t_max) for i in copies.tolist()]
         noise = _EMPTY3
         if p.sensor_noise:
             noise = np.array([d[0] for d in draws]).reshape(n0, t_max + 1, 3)
@@ -193,24 +195,38 @@ class BatchFlight:
         if p.sensor_noise:
             states.estimate[copies] = estimate
         states.gust[copies] = gust
-        return [self._flight(out, j, target[j], starts[j]) for j in range(n0)]
+        return self._flights(out, target, starts)
 
-    def _flight(self, out: dict, j: int, target: np.ndarray, start: Cell) -> Flight:
-        """Flight j of the results `out`, from cell `start` to world point `target`."""
-        ticks, other = int(out["ticks"][j]), int(out["other"][j])
-        path = out["path"][j, : ticks + 1]
-        pos = tuple(out["qpos"][j, :3].tolist())
-        settled, unstable = out["flags"][j].tolist()
-        return Flight(
-            ticks=ticks,
-            settled=settled,
-            other=other if other >= 0 else None,
-            unstable=unstable,
-            position=pos,  # type: ignore[arg-type]
-            measured=tuple(out["measured"][j].tolist()),  # type: ignore[arg-type]
-            tracking_error=rules.tracking_error(target.tolist(), pos),
-            min_clearance=self.pillars.clearance(start, path[:, 0], path[:, 1], path[:, 2]),
+    def _flights(self, out: dict, target: np.ndarray, starts: list[Cell]) -> list[Flight]:
+        """The flights of the results `out`, copy j's from cell `starts[j]` to world point
+        `target[j]`."""
+        path = out["path"]
+        rows = zip(
+            out["ticks"].tolist(),
+            out["other"].tolist(),
+            out["flags"].tolist(),
+            out["qpos"][:, :3].tolist(),
+            out["measured"].tolist(),
+            target.tolist(),
+            starts,
+            strict=True,
         )
+        flights = []
+        for j, (ticks, other, (settled, unstable), pos, measured, aim, start) in enumerate(rows):
+            xyz = path[j, : ticks + 1]
+            flights.append(
+                Flight(
+                    ticks=ticks,
+                    settled=settled,
+                    other=other if other >= 0 else None,
+                    unstable=unstable,
+                    position=tuple(pos),  # type: ignore[arg-type]
+                    measured=tuple(measured),  # type: ignore[arg-type]
+                    tracking_error=rules.tracking_error(aim, pos),
+                    min_clearance=self.pillars.clearance(start, xyz[:, 0], xyz[:, 1], xyz[:, 2]),
+                )
+            )
+        return flights
 
 
 class Lanes:
