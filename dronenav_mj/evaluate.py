@@ -265,6 +265,125 @@ def evaluate_nets(
     return results
 
 
+def vector_rollouts(
+    venv: Any,
+    policies: Policy | Sequence[Policy],
+    seeds: int | Sequence[int | None],
+    episodes: Sequence[Sequence[dict[str, Any] | None]] | None = None,
+) -> list[list[dict[str, Any]]]:
+    """Episodes of the copies of a QuadNavVectorEnv, flown together: per copy i its episodes
+    `episodes[i]` (their reset options, default one episode with none) as rollout on a QuadNavEnv
+    of the same arguments flies them one after another, the first with seed `seeds[i]` (an int
+    seed: seed + i) and the others without one, every field alike: when `venv` was built with
+    autoreset DISABLED and odometer=True and each policy (`policies[i]`, or one for all) is a
+    function of its arguments alone, called copy by copy with the copy's observation and info.
+    After a physical failure (`unstable`) the vector env's physics_steps and flight_time may
+    differ from QuadNavEnv's (sim.batch_flight). A start/goal option is given to every copy's
+    episode or to none."""
+    b = venv.num_envs
+    todo = [list(e) for e in episodes] if episodes is not None else [[None] for _ in range(b)]
+    policy = list(policies) if isinstance(policies, Sequence) else [policies] * b
+    if len(todo) != b or len(policy) != b or any(not e for e in todo):
+        raise ValueError(f"give one policy and at least one episode per copy ({b})")
+    keys = [k for k in ("start", "goal") if any(o and k in o for e in todo for o in e)]
+    if any(not o or k not in o for k in keys for e in todo for o in e):
+        raise ValueError(f"options: give {keys[0]!r} for every copy's episode or for none")
+    results: list[list[dict[str, Any]]] = [[] for _ in range(b)]
+    runs = [_Run((), ())] * b
+    obs = np.zeros((b, *venv.single_observation_space.shape), dtype=np.float32)
+    infos: list[dict[str, Any]] = [{} for _ in range(b)]
+
+    def begin(mask: np.ndarray, seed: Any) -> None:
+        idx = np.flatnonzero(mask).tolist()
+        options: dict[str, Any] = {} if seed is not None else {"reset_mask": mask}
+        for key in keys:
+            xy = np.zeros((b, venv.grid.dims), dtype=np.int64)
+            for i in idx:
+                xy[i] = todo[i][len(results[i])][key]  # type: ignore[index]
+            options[key] = xy
+        first, info = venv.reset(seed=seed, options=options or None)
+        cells, goals = venv.cells.tolist(), venv.goals.tolist()
+        for i in idx:
+            obs[i], infos[i] = first[i], _copy_info(info, i)
+            runs[i] = _Run(tuple(cells[i]), tuple(goals[i]))
+
+    active = np.ones(b, dtype=bool)
+    begin(active, seeds)
+    while active.any():
+        actions = np.zeros(b, dtype=np.int64)
+        for i in np.flatnonzero(active).tolist():
+            actions[i] = policy[i](obs[i], infos[i])
+        after, reward, terminated, truncated, info = venv.step(actions, active=active)
+        again = np.zeros(b, dtype=bool)
+        for i in np.flatnonzero(active).tolist():
+            obs[i], infos[i] = after[i], _copy_info(info, i)
+            runs[i].add(float(reward[i]), infos[i])
+            if terminated[i] or truncated[i]:
+                distance = float(venv.distance_flown[i])
+                results[i].append(runs[i].result(venv.grid, infos[i], bool(truncated[i]), distance))
+                active[i] = again[i] = len(results[i]) < len(todo[i])
+        if again.any():
+            begin(again, None)
+    return results
+
+
+class _Run:
+    """One copy's episode as rollout sums it up, step by step."""
+
+    def __init__(self, start: Cell, goal: Cell) -> None:
+        self.start, self.goal = start, goal
+        self.cells: list[list[int]] = [list(start)]
+        self.total, self.length = 0.0, 0
+        self.physics_steps, self.flight_time = 0, 0.0
+        self.min_clearance = math.inf
+
+    def add(self, reward: float, step: dict[str, Any]) -> None:
+        """One step's reward and info."""
+        self.total += reward
+        self.length += 1
+        self.cells.append([int(v) for v in step["cell"]])
+        self.physics_steps += int(step.get("physics_steps", 0))
+        self.flight_time += float(step.get("action_time", 0.0))
+        if "min_clearance" in step:
+            self.min_clearance = min(self.min_clearance, float(step["min_clearance"]))
+
+    def result(self, grid: Any, step: dict[str, Any], truncated: bool, distance: float) -> dict:
+        """The finished episode's rollout dict, from its last step's info."""
+        success = bool(step.get("is_success"))
+        optimum = optimal_length(grid, self.start, self.goal)
+        out: dict[str, Any] = {
+            "start": list(self.start),
+            "goal": list(self.goal),
+            "outcome": episode_outcome(step, truncated),
+            "success": success,
+            "collision": bool(step.get("collision")),
+            "unstable": bool(step.get("unstable", False)),
+            "timeout": bool(truncated and not step.get("unstable", False)),
+            "return": self.total,
+            "length": self.length,
+            "optimal_length": optimum,
+            "path_ratio": self.length / optimum if success else math.nan,
+            "cells": self.cells,
+        }
+        if self.physics_steps:
+            out.update(
+                physics_steps=self.physics_steps,
+                flight_time=self.flight_time,
+                flown_distance=distance,
+                min_clearance=self.min_clearance,
+            )
+        return out
+
+
+def _copy_info(info: dict[str, Any], i: int) -> dict[str, Any]:
+    """Copy i's entries of a vector env's info (those its masks give it)."""
+    return {
+        k: v[i]
+        for k, v in info.items()
+        if not k.startswith("_") and (f"_{k}" not in info or info[f"_{k}"][i])
+    }
+
+
 def summarize(results: list[dict[str, Any]]) -> dict[str, Any]:
     """Rates and means of a list of rollouts."""
     n = len(results)

@@ -97,15 +97,24 @@ def env_from_config(cfg: RunConfig, world: str | None = None, **overrides: Any) 
 
 
 def vector_env_from_config(
-    cfg: RunConfig, autoreset_mode: str = "SameStep"
+    cfg: RunConfig,
+    autoreset_mode: str = "SameStep",
+    *,
+    num_envs: int | None = None,
+    world: str | None = None,
+    extra: dict[str, Any] | None = None,
+    **overrides: Any,
 ) -> gym.vector.VectorEnv:
-    """cfg.num_envs copies of the run's env as one VectorEnv (SAME_STEP autoreset by default)."""
+    """cfg.num_envs (or `num_envs`) copies of the run's env as one VectorEnv (SAME_STEP
+    autoreset by default): of env_from_config(cfg, world, **overrides)'s env, with the vector
+    env's own keyword arguments `extra`."""
     from gymnasium.vector import AutoresetMode
 
-    kwargs = {k: v for k, v in cfg.env.items() if cfg.world == "physics" or k in GRID_ENV_KEYS}
+    world = world or cfg.world
+    kwargs = {k: v for k, v in cfg.env.items() if world == "physics" or k in GRID_ENV_KEYS}
     if kwargs.get("max_episode_steps") in (0, None):
         kwargs.pop("max_episode_steps", None)
-    common = dict(
+    common: dict[str, Any] = dict(
         map=cfg.map,
         obs_mode=cfg.obs_mode,
         reward=cfg.reward or None,
@@ -114,15 +123,19 @@ def vector_env_from_config(
         goal=cfg.goal,
         exclude_pairs=cfg.exclude_pairs,
         autoreset_mode=AutoresetMode(autoreset_mode),
-        **kwargs,
     )
-    if cfg.world == "physics":
+    common.update(overrides)
+    common.update(kwargs, **(extra or {}))
+    n = cfg.num_envs if num_envs is None else num_envs
+    if world == "physics":
         from dronenav_mj.envs.physics_vector import QuadNavVectorEnv
 
-        return QuadNavVectorEnv(cfg.num_envs, **common)
+        return QuadNavVectorEnv(n, **common)
+    if world != "grid":
+        raise ValueError(f"unknown world {world!r} (choose from grid, physics)")
     from dronenav_mj.envs.grid_vector import GridNavVectorEnv
 
-    return GridNavVectorEnv(cfg.num_envs, **common)
+    return GridNavVectorEnv(n, **common)
 
 
 EpisodeHook = Callable[[dict[str, Any]], None]

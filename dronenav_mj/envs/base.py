@@ -171,12 +171,14 @@ class NavVectorEnv(VectorEnv):
             )
         return np.broadcast_to(value, (b, d))
 
-    def _check_steppable(self) -> None:
-        """RuntimeError before the first reset, or when DISABLED autoreset left a copy done."""
+    def _check_steppable(self, idle: np.ndarray | None = None) -> None:
+        """RuntimeError before the first reset, or when DISABLED autoreset left a copy done
+        (copies of the `idle` mask, which do not step, may be done)."""
         if not self._was_reset:
             raise RuntimeError("call reset() before step()")
-        if self.autoreset_mode == AutoresetMode.DISABLED and self._needs_reset.any():
-            i = int(np.argmax(self._needs_reset))
+        done = self._needs_reset if idle is None else self._needs_reset & ~idle
+        if self.autoreset_mode == AutoresetMode.DISABLED and done.any():
+            i = int(np.argmax(done))
             raise RuntimeError(
                 f"copy {i} finished its episode: reset it with options={{'reset_mask': ...}} "
                 "before stepping it (autoreset_mode=DISABLED)"

@@ -22,12 +22,17 @@ reaches it; `collision_with` is the single env's geom name.
 finished copy on the next `step`, which ignores its action and returns its first observation with
 reward 0; ``SAME_STEP`` resets it inside the finishing step and puts the last observation and step
 info in ``info["final_obs"]`` / ``info["final_info"]``; ``DISABLED`` leaves it to
-``reset(options={"reset_mask": ...})``. Info: one array per key with a boolean ``_key`` mask; the
-step keys of QuadNavEnv (`is_success`, `collision`, `off_grid`, `reward_outcome`,
-`reward_shaping`, `physics_steps`, `action_time`, `tracking_error`, `settled`, `min_clearance`,
-`unstable`, `collision_with`) for copies that stepped, `cell` (int (B, 2)), `distance` and
-`sim_time` for every copy, `goal` (int (B, 2)) for copies that were reset; `outcome` and
-`TimeLimit.truncated` are left out, as in GridNavVectorEnv.
+``reset(options={"reset_mask": ...})``, and there ``step(actions, active=mask)`` flies only the
+copies of a boolean mask (the others neither fly nor change, their rewards and flags stay zero and
+their info masks off), so copies that finished early wait without a flight. Info: one array per
+key with a boolean ``_key`` mask; the step keys of QuadNavEnv (`is_success`, `collision`,
+`off_grid`, `reward_outcome`, `reward_shaping`, `physics_steps`, `action_time`, `tracking_error`,
+`settled`, `min_clearance`, `unstable`, `collision_with`) for copies that stepped, `cell` (int
+(B, 2)), `distance` and `sim_time` for every copy, `goal` (int (B, 2)) for copies that were reset;
+`outcome` and `TimeLimit.truncated` are left out, as in GridNavVectorEnv. With
+``odometer=True``, `distance_flown` (B,) is every copy's horizontal distance flown since its
+reset, summed tick by tick in the order and rounding of evaluate's odometer on a QuadNavEnv (not
+part of `state_dict`).
 
 **Seeding contract.** Every copy has its own generator and draws from it exactly what QuadNavEnv
 draws from `np_random`, in the same order: the random start/goal pair, the episode's mass and
@@ -142,6 +147,7 @@ class QuadNavVectorEnv(NavVectorEnv):
         render_mode: str | None = None,
         slip: float = 0.0,
         allow_wait: bool = False,
+        odometer: bool = False,
     ) -> None:
         self._check_count("num_envs", num_envs)
         self._check_count("worlds_per_model", worlds_per_model, MAX_WORLDS)
@@ -251,6 +257,7 @@ class QuadNavVectorEnv(NavVectorEnv):
         self._fresh: list[tuple[int, int] | None] = [None] * b
         """Contact (single-scene geom ids) at a copy's reset pose, seen by its first tick."""
         self._rngs: list[np.random.Generator | None] = [None] * b
+        self._distance: np.ndarray | None = np.zeros(b) if odometer else None
 
     # ------------------------------------------------------------ public state
 
@@ -296,6 +303,14 @@ class QuadNavVectorEnv(NavVectorEnv):
     def goals(self) -> np.ndarray:
         """Current episode goal (x, y) of every copy, shape (B, 2)."""
         return np.array(self._goals, dtype=np.int64).reshape(self.num_envs, self.grid.dims)
+
+    @property
+    def distance_flown(self) -> np.ndarray:
+        """Horizontal distance (m) every copy has flown since its reset, shape (B,) (a copy;
+        needs odometer=True)."""
+        if self._distance is None:
+            raise RuntimeError("distance_flown needs QuadNavVectorEnv(..., odometer=True)")
+        return self._distance.copy()
 
     @property
     def positions(self) -> np.ndarray:
@@ -349,6 +364,8 @@ class QuadNavVectorEnv(NavVectorEnv):
             self._cells[i], self._goals[i] = cell, goal
             self._steps[i] = 0
             self._physics_steps[i] = 0
+            if self._distance is not None:
+                self._distance[i] = 0.0
             draws = rules.draw_episode(rng, self.params)
             if draws.mass_scale is not None:
                 self._mass[i] = self._mass0 * draws.mass_scale
@@ -378,13 +395,18 @@ class QuadNavVectorEnv(NavVectorEnv):
     # ------------------------------------------------------------ step
 
     def step(
-        self, actions: Any
+        self, actions: Any, *, active: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """One grid action per copy, flown together; finished copies reset per `autoreset_mode`."""
-        self._check_steppable()
-        a = check_actions(actions, self.num_envs, self.task.n_actions)
+        """One grid action per copy, flown together; finished copies reset per `autoreset_mode`.
+        `active` (DISABLED autoreset only): the copies that fly, a boolean mask."""
         b = self.num_envs
         mode = self.autoreset_mode
+        if active is not None:
+            active = self._active_mask(active)
+            self._check_steppable(~active)
+        else:
+            self._check_steppable()
+        a = check_actions(actions, self.num_envs, self.task.n_actions)
         obs = np.zeros((b, *self.single_observation_space.shape), dtype=np.float32)
         reward = np.zeros(b)
         terminated = np.zeros(b, dtype=bool)
@@ -398,6 +420,8 @@ class QuadNavVectorEnv(NavVectorEnv):
             obs[idx] = self._reset_copies(idx, [{} for _ in idx])
             self._fill_reset_every(every, idx)
         stepped = ~resetting if resetting is not None else np.ones(b, dtype=bool)
+        if active is not None:
+            stepped = active
         fly = np.flatnonzero(stepped)
         if fly.size:
             outputs = (obs, reward, terminated, truncated, values, every)
@@ -409,11 +433,26 @@ class QuadNavVectorEnv(NavVectorEnv):
                 self._needs_reset[:] = False
                 return obs, reward, terminated, truncated, info
         info: dict[str, Any] = masked(values, stepped)
-        info.update(masked(every, np.ones(b, dtype=bool)))
+        info.update(masked(every, np.ones(b, dtype=bool) if active is None else active))
         if resetting is not None and resetting.any():
             info["goal"], info["_goal"] = self._goal_info(resetting)
-        self._needs_reset = terminated | truncated
+        if active is None:
+            self._needs_reset = terminated | truncated
+        else:
+            self._needs_reset[active] = (terminated | truncated)[active]
         return obs, reward, terminated, truncated, info
+
+    def _active_mask(self, active: Any) -> np.ndarray:
+        """`active` as a (B,) boolean mask, or a one-line ValueError."""
+        if self.autoreset_mode != AutoresetMode.DISABLED:
+            raise ValueError("step(active=...) needs autoreset_mode=DISABLED")
+        mask = np.asarray(active)
+        if mask.dtype != np.bool_ or mask.shape != (self.num_envs,):
+            raise ValueError(
+                f"active must be a boolean array of shape ({self.num_envs},), "
+                f"got {mask.dtype} {mask.shape}"
+            )
+        return mask.copy()
 
     def _step_copies(
         self,

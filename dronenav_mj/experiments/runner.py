@@ -135,12 +135,23 @@ def _trial_config(trial: Trial) -> Any:
 
 
 def _evaluated(
-    trial: Trial, cfg: Any, policy_factory: Callable, summary: dict, curve: dict
+    trial: Trial,
+    cfg: Any,
+    policy_factory: Callable,
+    summary: dict,
+    curve: dict,
+    flown: dict[str, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
-    """A trained trial's result: its evaluations, summary and learning curve."""
+    """A trained trial's result: its evaluations (those of `flown` already made), summary and
+    learning curve; without `flown`, its physics evaluations are flown together."""
+    if flown is None:
+        jobs = [(cfg, spec, policy_factory) for spec in trial.evals]
+        made = _physics_together(jobs)
+        flown = {spec.name: r for spec, r in zip(trial.evals, made, strict=True) if r is not None}
     evals = {}
     for spec in trial.evals:
-        evals[spec.name] = _strip(_evaluate(cfg, spec, policy_factory), spec.seeded)
+        result = flown[spec.name] if spec.name in flown else _evaluate(cfg, spec, policy_factory)
+        evals[spec.name] = _strip(result, spec.seeded)
     return {
         "name": trial.name,
         "tags": trial.tags,
@@ -404,16 +415,39 @@ def run_group(trial_dicts: list[dict[str, Any]], out_dir: str) -> list[dict[str,
             results[i] = _error(trials[i].name, trials[i].tags, exc)
         return [r for r in results if r is not None]
     share = (time.perf_counter() - t0) / max(1, len(need))
+    trained, flown, flown_share = _group_physics(trials, cfgs, todo, root)
     for i in todo:
         t1 = time.perf_counter()
         try:
-            result = _evaluated(trials[i], cfgs[i], *_trained(root / trials[i].name))
-            result["trial_wall_s"] = share + time.perf_counter() - t1
+            if i not in trained:
+                trained[i] = _trained(root / trials[i].name)
+            result = _evaluated(trials[i], cfgs[i], *trained[i], flown=flown.get(i))
+            result["trial_wall_s"] = share + flown_share + time.perf_counter() - t1
             write_json(root / trials[i].name / "result.json", result)
             results[i] = json.loads((root / trials[i].name / "result.json").read_text())
         except Exception as exc:
             results[i] = _error(trials[i].name, trials[i].tags, exc)
     return [r for r in results if r is not None]
+
+
+def _group_physics(
+    trials: list[Trial], cfgs: dict[int, Any], todo: list[int], root: Path
+) -> tuple[dict[int, tuple], dict[int, dict[str, dict]], float]:
+    """(trained runs, physics evaluations by spec name, wall time a trial) of a group's trials
+    `todo`, every physics evaluation of the group flown together (_physics_together); on an
+    error, none, and each trial evaluates on its own."""
+    t0 = time.perf_counter()
+    try:
+        trained = {i: _trained(root / trials[i].name) for i in todo}
+        keys = [(i, spec) for i in todo for spec in trials[i].evals]
+        made = _physics_together([(cfgs[i], spec, trained[i][0]) for i, spec in keys])
+    except Exception:  # the trials' own evaluations name the error
+        return {}, {}, 0.0
+    flown: dict[int, dict[str, dict]] = {i: {} for i in todo}
+    for (i, spec), result in zip(keys, made, strict=True):
+        if result is not None:
+            flown[i][spec.name] = result
+    return trained, flown, (time.perf_counter() - t0) / max(1, len(todo))
 
 
 def _curve_points(metrics: Path) -> list[tuple[int, int, float, bool]]:
@@ -438,12 +472,8 @@ def _evaluate(cfg: Any, spec: EvalSpec, policy_factory: Callable) -> dict[str, A
     from dronenav_mj.evaluate import evaluate, rollout, summarize
     from dronenav_mj.train import env_from_config
 
-    overrides: dict[str, Any] = {"start_goal": "fixed"}
-    if spec.map is not None:
-        overrides.update(map=spec.map, start=None, goal=None)
-    env = env_from_config(replace(cfg, env={**cfg.env, **spec.env}), world=spec.world, **overrides)
-    pairs = [(tuple(s), tuple(g)) for s, g in spec.pairs] if spec.pairs else None
-    episodes = max(spec.episodes, len(pairs) if pairs else 1)
+    cfg, overrides, pairs, episodes = _eval_env(cfg, spec)
+    env = env_from_config(cfg, world=spec.world, **overrides)
     try:
         if not spec.seeded:
             return evaluate(env, policy_factory(env), episodes, spec.seed, pairs)
@@ -457,6 +487,91 @@ def _evaluate(cfg: Any, spec: EvalSpec, policy_factory: Callable) -> dict[str, A
         )
     finally:
         env.close()
+
+
+def _eval_env(cfg: Any, spec: EvalSpec) -> tuple[Any, dict[str, Any], list | None, int]:
+    """(run config with the spec's env, env overrides, start/goal pairs, episodes) of an eval."""
+    overrides: dict[str, Any] = {"start_goal": "fixed"}
+    if spec.map is not None:
+        overrides.update(map=spec.map, start=None, goal=None)
+    pairs = [(tuple(s), tuple(g)) for s, g in spec.pairs] if spec.pairs else None
+    episodes = max(spec.episodes, len(pairs) if pairs else 1)
+    return replace(cfg, env={**cfg.env, **spec.env}), overrides, pairs, episodes
+
+
+_ENV_FIELDS = ("map", "obs_mode", "reward", "start_goal", "start", "goal", "exclude_pairs", "env")
+"""The run config fields that make its env (train.env_from_config)."""
+
+
+MIN_TOGETHER = 16
+"""Fewest episode streams (copies) one QuadNavVectorEnv flies for the physics evaluations of one
+env; fewer are flown one by one. scripts/bench_physics_eval.py, paper10 slip 0.1, 5 seeded episodes
+a run, CPU time, medians of 3 rounds at load 3.5-3.9: 5 copies (1 run) 0.92x, 10 (2 runs) 1.08x,
+20 (4 runs) 1.63x, 50 (10 runs) 1.93x the episodes one by one (paper10-movers: 1.66x at 50)."""
+
+
+def _physics_together(
+    jobs: list[tuple[Any, EvalSpec, Callable]], min_copies: int | None = None
+) -> list[dict[str, Any] | None]:
+    """The physics evaluations `jobs` ((run config, spec, policy factory)) as _evaluate gives
+    them, those of one env flown together as the copies of one QuadNavVectorEnv
+    (evaluate.vector_rollouts, on one thread, as a worker of the local pool has one core): a
+    seeded evaluation one copy an episode, another one copy for all its episodes in turn, as
+    evaluate() flies them. None for a job not flown so: of another world, in an env with fewer
+    than `min_copies` (default MIN_TOGETHER) streams, or with an episode that ended in a physical
+    failure (where the vector env's flight figures may differ: _evaluate flies it again)."""
+    from dronenav_mj.evaluate import summarize, vector_rollouts
+    from dronenav_mj.train import env_from_config, vector_env_from_config
+
+    out: list[dict[str, Any] | None] = [None] * len(jobs)
+    by_env: dict[str, list[int]] = {}
+    for j, (cfg, spec, _) in enumerate(jobs):
+        if spec.world == "physics":
+            env_cfg, overrides, pairs, _ = _eval_env(cfg, spec)
+            fields = {k: v for k, v in env_cfg.to_dict().items() if k in _ENV_FIELDS}
+            key = [fields, overrides, pairs is not None]
+            by_env.setdefault(json.dumps(key, sort_keys=True, default=repr), []).append(j)
+    for members in by_env.values():
+        streams = []  # (job, seed, episodes' options) per copy
+        for j in members:
+            cfg, spec, _ = jobs[j]
+            _, _, pairs, episodes = _eval_env(cfg, spec)
+            options = [{"start": s, "goal": g} for s, g in pairs] if pairs else [None]
+            todo = [options[i % len(options)] for i in range(episodes)]
+            if spec.seeded:
+                streams += [(j, spec.seed + i, [o]) for i, o in enumerate(todo)]
+            else:
+                streams.append((j, spec.seed, todo))
+        if len(streams) < max(2, MIN_TOGETHER if min_copies is None else min_copies):
+            continue
+        env_cfg, overrides, _, _ = _eval_env(jobs[members[0]][0], jobs[members[0]][1])
+        env = env_from_config(env_cfg, world="physics", **overrides)
+        venv = vector_env_from_config(
+            env_cfg,
+            "Disabled",
+            num_envs=len(streams),
+            world="physics",
+            extra={"odometer": True, "threads": 1},
+            **overrides,
+        )
+        try:
+            policies = {j: jobs[j][2](env) for j in members}
+            flown = vector_rollouts(
+                venv,
+                [policies[j] for j, _, _ in streams],
+                [seed for _, seed, _ in streams],
+                [todo for _, _, todo in streams],
+            )
+        finally:
+            venv.close()
+            env.close()
+        for j in members:
+            rollouts = [
+                r for (k, _, _), rs in zip(streams, flown, strict=True) if k == j for r in rs
+            ]
+            if not any(r["unstable"] for r in rollouts):
+                out[j] = summarize(rollouts)
+    return out
 
 
 def run_trials(

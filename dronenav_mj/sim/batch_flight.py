@@ -31,6 +31,7 @@ the end of the action, so after such a failure only `physics_steps`, `action_tim
 
 from __future__ import annotations
 
+import math
 from concurrent.futures import ThreadPoolExecutor
 from typing import NamedTuple
 
@@ -68,6 +69,9 @@ class CopyStates(NamedTuple):
     inertia: np.ndarray
     steps: np.ndarray
     """Grid steps taken this episode (the movers' phase)."""
+    distance: np.ndarray | None = None
+    """Horizontal distance flown this episode, summed tick by tick as evaluate's odometer sums
+    a QuadNavEnv's (None: not kept)."""
 
 
 class BatchFlight:
@@ -195,6 +199,10 @@ class BatchFlight:
         if p.sensor_noise:
             states.estimate[copies] = estimate
         states.gust[copies] = gust
+        if states.distance is not None:
+            for j, i in enumerate(copies.tolist()):
+                start = float(states.distance[i])
+                states.distance[i] = _odometer(start, out["path"][j], out["ticks"][j])
         return self._flights(out, target, starts)
 
     def _flights(self, out: dict, target: np.ndarray, starts: list[Cell]) -> list[Flight]:
@@ -227,6 +235,15 @@ class BatchFlight:
                 )
             )
         return flights
+
+
+def _odometer(distance: float, path: np.ndarray, ticks: int) -> float:
+    """`distance` plus the horizontal steps of a flight's `path` up to tick `ticks`, added one
+    by one in Python floats (the order and rounding of a QuadNavEnv's per-tick sum)."""
+    xy = path[: int(ticks) + 1, :2].tolist()
+    for (x0, y0), (x1, y1) in zip(xy[:-1], xy[1:]):
+        distance += math.hypot(x1 - x0, y1 - y0)
+    return distance
 
 
 class Lanes:
