@@ -139,11 +139,17 @@ def test_the_runner_flies_a_groups_physics_evaluations_together_as_one_by_one() 
     # a physics evaluation alone in its env with one episode is left to _evaluate
     one = [(cfgs[0], EvalSpec("one", world="physics"), factories[0])]
     assert _physics_together(one, min_copies=1) == [None]
-    assert _physics_together(jobs) == [None] * len(jobs)  # 12 streams, fewer than MIN_TOGETHER
+    assert _physics_together(jobs, min_copies=13) == [None] * len(jobs)  # 8 and 4 streams
 
 
 def test_a_trials_evaluations_are_those_of_its_episodes_one_by_one(monkeypatch) -> None:  # noqa: ANN001
-    monkeypatch.setattr("dronenav_mj.experiments.runner.MIN_TOGETHER", 3)
+    flown: list[int] = []
+
+    def counted(venv, *args):  # noqa: ANN001, ANN202
+        flown.append(venv.num_envs)
+        return vector_rollouts(venv, *args)
+
+    monkeypatch.setattr("dronenav_mj.evaluate.vector_rollouts", counted)
     cfg = RunConfig(algo="qlearning", map="physics5", env={"slip": 0.3, "max_episode_steps": 8})
     evals = [
         EvalSpec("grid", episodes=3, seeded=True),
@@ -152,6 +158,7 @@ def test_a_trials_evaluations_are_those_of_its_episodes_one_by_one(monkeypatch) 
     trial = Trial("t", cfg.to_dict(), evals)
     together = _evaluated(trial, cfg, lambda e: scrambled, {}, {})
     alone = _evaluated(trial, cfg, lambda e: scrambled, {}, {}, flown={})
+    assert flown == [3]  # the physics episodes as three copies, the grid's one by one
     assert together["evals"].keys() == alone["evals"].keys() == {"grid", "physics"}
     for name in ("grid", "physics"):
         x, y = together["evals"][name], alone["evals"][name]
@@ -202,7 +209,6 @@ def test_a_groups_trials_get_the_physics_evaluations_of_each_trial_alone(
         return vector_rollouts(venv, *args)
 
     monkeypatch.setattr("dronenav_mj.evaluate.vector_rollouts", counted)
-    monkeypatch.setattr("dronenav_mj.experiments.runner.MIN_TOGETHER", 6)
     results = run_group([t.to_dict() for t in trials], str(tmp_path))
     assert flown == [6]  # the three trials' two episodes each, in one vector env
     assert [r["name"] for r in results] == ["q0", "q1", "q2"] and "error" not in results[0]

@@ -503,11 +503,13 @@ _ENV_FIELDS = ("map", "obs_mode", "reward", "start_goal", "start", "goal", "excl
 """The run config fields that make its env (train.env_from_config)."""
 
 
-MIN_TOGETHER = 16
+MIN_TOGETHER = 2
 """Fewest episode streams (copies) one QuadNavVectorEnv flies for the physics evaluations of one
-env; fewer are flown one by one. scripts/bench_physics_eval.py, paper10 slip 0.1, 5 seeded episodes
-a run, CPU time, medians of 3 rounds at load 3.5-3.9: 5 copies (1 run) 0.92x, 10 (2 runs) 1.08x,
-20 (4 runs) 1.63x, 50 (10 runs) 1.93x the episodes one by one (paper10-movers: 1.66x at 50)."""
+env (one alone flies on the QuadNavEnv). What it gives, from scripts/bench_physics_eval.py (CPU
+time, 5 seeded episodes a run, load 3.5-4.8): short episodes (A* with deviations, ~13 actions an
+episode) 0.88-0.92x for 1 run, where building the vector env costs about what it saves, 1.08x for
+2 runs, 1.63x for 4, 1.67-2.07x for 10; long ones (an unsolved Q-learning run on paper10 with slip
+0.1, five 100-step timeouts) 1.88x for 1 run, 2.21x for 10."""
 
 
 def _physics_together(
