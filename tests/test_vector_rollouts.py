@@ -218,3 +218,21 @@ def test_a_groups_trials_get_the_physics_evaluations_of_each_trial_alone(
         write_json(tmp_path / "alone.json", alone["evals"])  # as result.json writes them
         assert r["evals"] == json.loads((tmp_path / "alone.json").read_text())
     assert "collision" in {o for r in results for o, _ in r["evals"]["physics"]["outcomes"]}
+
+
+def test_an_evaluation_with_an_unstable_episode_is_left_to_the_single_env(monkeypatch) -> None:  # noqa: ANN001
+    from dronenav_mj import evaluate
+
+    def one_unstable(venv, *args):  # noqa: ANN001, ANN202
+        streams = vector_rollouts(venv, *args)
+        streams[1][0]["unstable"] = True  # what a MuJoCo warning in copy 1 would report
+        return streams
+
+    monkeypatch.setattr(evaluate, "vector_rollouts", one_unstable)
+    cfg = RunConfig(algo="qlearning", map="physics5", env={"max_episode_steps": 4})
+    jobs = [
+        (cfg, EvalSpec("a", world="physics", episodes=1, seeded=True), lambda e: scrambled),
+        (cfg, EvalSpec("b", world="physics", episodes=2, seeded=True), lambda e: scrambled),
+    ]
+    made = _physics_together(jobs)
+    assert made[0] is not None and made[1] is None  # copy 1 is b's first episode
