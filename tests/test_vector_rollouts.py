@@ -236,3 +236,16 @@ def test_an_evaluation_with_an_unstable_episode_is_left_to_the_single_env(monkey
     ]
     made = _physics_together(jobs)
     assert made[0] is not None and made[1] is None  # copy 1 is b's first episode
+
+
+def test_copies_fly_the_seeded_episodes_of_a_3d_map() -> None:
+    def six(obs: np.ndarray, info: dict) -> int:
+        return zlib.crc32(b"b" + np.asarray(obs, dtype=np.float32).tobytes()) % 6
+
+    kw = {"max_episode_steps": 8, "sensor_noise": 0.01}
+    venv = QuadNavVectorEnv(3, "detour3d", autoreset_mode="Disabled", odometer=True, **kw)
+    together = [r for rs in vector_rollouts(venv, six, 2) for r in rs]
+    env = QuadNavEnv("detour3d", **kw)
+    alone = [rollout(env, six, seed=2 + i) for i in range(3)]
+    assert all(same(x, y) for x, y in zip(together, alone, strict=True))
+    assert {"collision", "timeout"} <= {r["outcome"] for r in alone}
