@@ -7,7 +7,8 @@
    with shadows and reflections off (the default) and on, and with 4× multisampling (the
    default has none).
 2. The cost of a video: wall time of `make_video` recording the A* flight of paper10 (MP4,
-   overview, 640×480, 30 fps) against the wall time of flying it without rendering.
+   overview, 640×480, 30 fps) against the wall time of flying it without rendering, and the CPU
+   time the recording took (this process's threads, and ffmpeg's).
 3. A still frame of that flight, mid-flight, from the overview camera with the trail flown so
    far (for the README).
 """
@@ -18,6 +19,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import sys
 import tempfile
 import time
@@ -61,9 +63,12 @@ def flight_wall_time(repeats: int = 3) -> tuple[float, dict[str, Any]]:
 
 
 def video_wall_time(fps: int) -> tuple[float, dict[str, Any]]:
-    """Wall time of recording the same flight to an MP4 (written to a temp folder)."""
+    """Wall time of recording the same flight to an MP4 (written to a temp folder); the result
+    has the CPU seconds it took this process (`cpu_s`, every thread) and ffmpeg (`ffmpeg_cpu_s`)."""
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    ffmpeg0 = children.ru_utime + children.ru_stime
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         result = make_video(
             Path(tmp) / "flight.mp4",
             policy="astar",
@@ -72,7 +77,10 @@ def video_wall_time(fps: int) -> tuple[float, dict[str, Any]]:
             size=(WIDTH, HEIGHT),
             fps=fps,
         )
-        return time.perf_counter() - t0, result
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    result["cpu_s"], result["ffmpeg_cpu_s"] = cpu, children.ru_utime + children.ru_stime - ffmpeg0
+    return wall, result
 
 
 def save_still(path: Path, fraction: float = 0.5) -> float:
@@ -154,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
             "wall_s": video_s,
             "cost_ratio": video_s / fly_s,
             "wall_s_per_sim_s": video_s / flight["flight_time"],
+            "cpu_s": video["cpu_s"],
+            "ffmpeg_cpu_s": video["ffmpeg_cpu_s"],
         },
         "machine": {
             "cpus": os.cpu_count(),
@@ -174,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"{label:<40} {video_s:>9.3f} s wall  = {video_s / fly_s:.0f}x the flight, "
         f"{video_s / flight['flight_time']:.2f} s per sim s"
+    )
+    print(
+        f"{'  CPU: this process, ffmpeg':<40} {video['cpu_s']:>9.3f} s, {video['ffmpeg_cpu_s']:.3f} s"
     )
     print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs)")
 
