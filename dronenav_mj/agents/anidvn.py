@@ -225,22 +225,41 @@ class EvidentialActor(nn.Module):
             nn.LayerNorm(hidden, elementwise_affine=False),
         )
         self.head = nn.Linear(hidden, n_actions)
+        self._numpy_params: list[tuple[torch.Tensor, int]] | None = None
+        self._numpy_views: tuple[Any, ...] = ()
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
         """The hidden representation that ANI perturbs."""
         return self.trunk(obs)
 
+    def numpy_layers(self) -> tuple[np.ndarray, ...]:
+        """(W1, b1, W2, b2, head Wᵀ, head b, layer-norm eps): numpy views of the parameters.
+
+        The views share the parameters' memory, so in-place updates (Adam, load_state_dict)
+        show in them; they are made again when a parameter's storage is another.
+        """
+        params = self._numpy_params
+        if params is None or any(p.data_ptr() != ptr for p, ptr in params):
+            l1, l2, norm = self.trunk[0], self.trunk[2], self.trunk[4]
+            tensors = (l1.weight, l1.bias, l2.weight, l2.bias, self.head.weight, self.head.bias)
+            self._numpy_params = [(p, p.data_ptr()) for p in tensors]
+            views = [p.detach().numpy() for p in tensors]
+            views[4] = views[4].T
+            self._numpy_views = (*views, norm.eps)
+        return self._numpy_views
+
     def numpy_features(self, obs: np.ndarray) -> np.ndarray:
         """features() for one observation in numpy (acting is far cheaper than through torch)."""
-        l1, l2, norm = self.trunk[0], self.trunk[2], self.trunk[4]
-        h = np.maximum(l1.weight.detach().numpy() @ obs + l1.bias.detach().numpy(), 0.0)
-        h = np.maximum(l2.weight.detach().numpy() @ h + l2.bias.detach().numpy(), 0.0)
+        w1, b1, w2, b2, _, _, eps = self.numpy_layers()
+        h = np.maximum(w1 @ obs + b1, 0.0)
+        h = np.maximum(w2 @ h + b2, 0.0)
         h = h - h.mean()
-        return h / np.sqrt(np.dot(h, h) / h.shape[0] + norm.eps)
+        return h / np.sqrt(np.dot(h, h) / h.shape[0] + eps)
 
     def numpy_alpha(self, features: np.ndarray) -> np.ndarray:
         """alpha() in numpy, for features [..., hidden]."""
-        z = features @ self.head.weight.detach().numpy().T + self.head.bias.detach().numpy()
+        _, _, _, _, head_wt, head_b, _ = self.numpy_layers()
+        z = features @ head_wt + head_b
         if self.evidence == "exp":
             return np.exp(np.minimum(z, EVIDENCE_CLAMP)) + 1.0
         return np.logaddexp(0.0, z) + 1.0
