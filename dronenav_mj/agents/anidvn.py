@@ -197,14 +197,16 @@ def lambda_returns(
     rewards [T], next_values [T, H], gammas [H]; `cut` marks where the segment or episode ends
     (the last row always is). λ = 0 is the one-step target r + γ_i·V_i(s').
     """
-    r, v, g = rewards.numpy(), next_values.numpy(), gammas.numpy()
-    alive, chain = 1.0 - terminated.numpy(), ~cut.numpy().astype(bool)
+    r, v, g = rewards.numpy().tolist(), next_values.numpy(), gammas.numpy()
+    alive, chain = 1.0 - terminated.numpy(), (~cut.numpy().astype(bool)).tolist()
+    discount = alive[:, None] * g  # γ_i·(1 − term_t), [T, H]
     returns = np.empty_like(v)
-    for t in reversed(range(r.shape[0])):
+    last = len(r) - 1
+    for t in range(last, -1, -1):
         boot = v[t]
-        if t + 1 < r.shape[0] and chain[t]:
+        if t < last and chain[t]:
             boot = boot + lam * (returns[t + 1] - v[t])
-        returns[t] = r[t] + g * alive[t] * boot
+        returns[t] = r[t] + discount[t] * boot
     return torch.from_numpy(returns)
 
 
@@ -351,7 +353,7 @@ class ANIDVNAgent:
         _init(self.critic, self.gen, head_gain=1.0)
         if self.gate is not None:
             _init(self.gate, self.gen, head_gain=0.0)  # zero last layer: uniform weights at start
-        self.optimizer = torch.optim.Adam(self._parameters(), lr=cfg.lr, eps=1e-5)
+        self.optimizer = torch.optim.Adam(self._parameters(), lr=cfg.lr, eps=1e-5, foreach=True)
         self.controller = EntropyController(
             cfg.target_entropy, cfg.noise_gain, cfg.noise_init, cfg.noise_min, cfg.noise_max
         )
@@ -386,10 +388,12 @@ class ANIDVNAgent:
         trend = torch.full_like(epistemic, self.trend())
         return torch.stack([entropy, epistemic, aleatoric / self.log_k, trend], dim=-1)
 
-    def gate_weights(self, alpha: torch.Tensor) -> torch.Tensor:
-        """DVN blend weights [B, n_heads] for states with clean concentrations α (1 without DVN)."""
+    def gate_weights(self, alpha: torch.Tensor | None, batch: int = 0) -> torch.Tensor:
+        """DVN blend weights [B, n_heads] for states with clean concentrations α (without DVN:
+        ones [B, 1], where α may be None and `batch` gives B)."""
         if self.gate is None:
-            return torch.ones(alpha.shape[0], 1)
+            return torch.ones(alpha.shape[0] if alpha is not None else batch, 1)
+        assert alpha is not None
         return self.gate(self.context(alpha.detach()))
 
     # ------------------------------------------------------------ acting
@@ -485,7 +489,9 @@ class ANIDVNAgent:
             head_targets = lambda_returns(
                 rew_t, next_values, term_t, cut_t, self.gammas, cfg.gae_lambda
             )
-            next_alpha = self.actor.alpha(self.actor.features(next_t))
+            next_alpha = (
+                self.actor.alpha(self.actor.features(next_t)) if self.gate is not None else None
+            )
         head_loss = F.mse_loss(values, head_targets)  # mean over steps and heads
 
         # DVN blend: V_b = Σ w_i V_i; its task-γ TD(λ) residual is the advantage and trains the gate
@@ -498,7 +504,8 @@ class ANIDVNAgent:
             self._ep["gate"].extend(w.detach().tolist())
         blend = (w * values.detach()).sum(-1)
         with torch.no_grad():
-            next_blend = (self.gate_weights(next_alpha) * next_values).sum(-1, keepdim=True)
+            next_w = self.gate_weights(next_alpha, len(next_values))
+            next_blend = (next_w * next_values).sum(-1, keepdim=True)
             task_gamma = torch.tensor([cfg.gamma])
             blend_target = lambda_returns(
                 rew_t, next_blend, term_t, cut_t, task_gamma, cfg.gae_lambda
