@@ -358,6 +358,10 @@ class ANIDVNAgent:
             cfg.target_entropy, cfg.noise_gain, cfg.noise_init, cfg.noise_min, cfg.noise_max
         )
         self.gammas = torch.tensor(cfg.gammas, dtype=torch.float32)
+        self._task_gamma = torch.tensor([cfg.gamma])
+        mods = [self.actor, self.critic] + ([self.gate] if self.gate is not None else [])
+        self._clip_groups = [list(m.parameters()) for m in mods]
+        """Each module's parameters, its gradient norm clipped on its own."""
         self.log_k = math.log(spec.n_actions)
         self.ema_fast = self.ema_slow = 0.0
         self.episodes = self.updates = self.steps = 0
@@ -383,7 +387,12 @@ class ANIDVNAgent:
 
     def context(self, alpha: torch.Tensor) -> torch.Tensor:
         """Gate input [B, 4]: normalized entropy, epistemic u, normalized aleatoric, trend."""
-        probs, epistemic, aleatoric = dirichlet_uncertainty(alpha)
+        return self._context(*dirichlet_uncertainty(alpha))
+
+    def _context(
+        self, probs: torch.Tensor, epistemic: torch.Tensor, aleatoric: torch.Tensor
+    ) -> torch.Tensor:
+        """context() from dirichlet_uncertainty's (probs, epistemic, aleatoric)."""
         entropy = categorical_entropy(probs) / self.log_k
         trend = torch.full_like(epistemic, self.trend())
         return torch.stack([entropy, epistemic, aleatoric / self.log_k, trend], dim=-1)
@@ -395,6 +404,12 @@ class ANIDVNAgent:
             return torch.ones(alpha.shape[0] if alpha is not None else batch, 1)
         assert alpha is not None
         return self.gate(self.context(alpha.detach()))
+
+    def _gate_weights(self, uncertainty: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """gate_weights() from dirichlet_uncertainty of the detached α."""
+        if self.gate is None:
+            return torch.ones(uncertainty[1].shape[0], 1)
+        return self.gate(self._context(*uncertainty))
 
     # ------------------------------------------------------------ acting
 
@@ -495,9 +510,10 @@ class ANIDVNAgent:
         head_loss = F.mse_loss(values, head_targets)  # mean over steps and heads
 
         # DVN blend: V_b = Σ w_i V_i; its task-γ TD(λ) residual is the advantage and trains the gate
-        w = self.gate_weights(alpha)
         with torch.no_grad():
-            _, epistemic, aleatoric = dirichlet_uncertainty(alpha)
+            uncertainty = dirichlet_uncertainty(alpha)
+        w = self._gate_weights(uncertainty)
+        _, epistemic, aleatoric = uncertainty
         self._ep["epistemic"].extend(epistemic.tolist())
         self._ep["aleatoric"].extend(aleatoric.tolist())
         if self.gate is not None:
@@ -506,9 +522,8 @@ class ANIDVNAgent:
         with torch.no_grad():
             next_w = self.gate_weights(next_alpha, len(next_values))
             next_blend = (next_w * next_values).sum(-1, keepdim=True)
-            task_gamma = torch.tensor([cfg.gamma])
             blend_target = lambda_returns(
-                rew_t, next_blend, term_t, cut_t, task_gamma, cfg.gae_lambda
+                rew_t, next_blend, term_t, cut_t, self._task_gamma, cfg.gae_lambda
             ).squeeze(1)
             advantage = blend_target - blend
         if self.gate is not None:
@@ -528,9 +543,8 @@ class ANIDVNAgent:
         )
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        for module in (self.actor, self.critic, self.gate):
-            if module is not None:
-                nn.utils.clip_grad_norm_(module.parameters(), cfg.max_grad_norm)
+        for params in self._clip_groups:
+            nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
         self.optimizer.step()
         self.updates += 1
         value = float(loss.detach())
