@@ -227,12 +227,16 @@ class EvidentialActor(nn.Module):
             nn.LayerNorm(hidden, elementwise_affine=False),
         )
         self.head = nn.Linear(hidden, n_actions)
+        self._layers = (self.trunk[0], self.trunk[2], self.trunk[4])
         self._numpy_params: list[tuple[torch.Tensor, int]] | None = None
         self._numpy_views: tuple[Any, ...] = ()
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
-        """The hidden representation that ANI perturbs."""
-        return self.trunk(obs)
+        """The hidden representation that ANI perturbs (the trunk's layers called directly)."""
+        l1, l2, norm = self._layers
+        h = F.relu(F.linear(obs, l1.weight, l1.bias))
+        h = F.relu(F.linear(h, l2.weight, l2.bias))
+        return F.layer_norm(h, norm.normalized_shape, None, None, norm.eps)
 
     def numpy_layers(self) -> tuple[np.ndarray, ...]:
         """(W1, b1, W2, b2, head Wᵀ, head b, layer-norm eps): numpy views of the parameters.
@@ -268,7 +272,7 @@ class EvidentialActor(nn.Module):
 
     def alpha(self, features: torch.Tensor) -> torch.Tensor:
         """Dirichlet concentrations (all ≥ 1) from (possibly perturbed) features."""
-        z = self.head(features)
+        z = F.linear(features, self.head.weight, self.head.bias)
         if self.evidence == "exp":
             return torch.exp(z.clamp(max=EVIDENCE_CLAMP)) + 1.0
         return F.softplus(z) + 1.0
@@ -283,10 +287,14 @@ class MultiHorizonCritic(nn.Module):
             nn.Linear(obs_dim, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU()
         )
         self.heads = nn.Linear(hidden, n_heads)
+        self._layers = (self.trunk[0], self.trunk[2], self.heads)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """Values [B, n_heads]."""
-        return self.heads(self.trunk(obs))
+        """Values [B, n_heads] (the layers called directly: trunk, then heads)."""
+        l1, l2, heads = self._layers
+        h = F.relu(F.linear(obs, l1.weight, l1.bias))
+        h = F.relu(F.linear(h, l2.weight, l2.bias))
+        return F.linear(h, heads.weight, heads.bias)
 
 
 class ContextGate(nn.Module):
@@ -299,10 +307,13 @@ class ContextGate(nn.Module):
         self.net = nn.Sequential(
             nn.Linear(len(self.CONTEXT), hidden), nn.Tanh(), nn.Linear(hidden, n_heads)
         )
+        self._layers = (self.net[0], self.net[2])
 
     def forward(self, context: torch.Tensor) -> torch.Tensor:
-        """Weights [B, n_heads], non-negative and summing to one."""
-        return torch.softmax(self.net(context), dim=-1)
+        """Weights [B, n_heads], non-negative and summing to one (net's layers called directly)."""
+        l1, l2 = self._layers
+        h = torch.tanh(F.linear(context, l1.weight, l1.bias))
+        return torch.softmax(F.linear(h, l2.weight, l2.bias), dim=-1)
 
 
 def _init(module: nn.Module, gen: torch.Generator, head_gain: float) -> None:
