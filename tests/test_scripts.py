@@ -35,6 +35,7 @@ CASES = {
     "bench_train.py": ["--episodes", "2", "--ks", "1,10,30", "--threads", "1"],
     "stochastic_pilot.py": ["--algo", "dqn", "--setting", "slip0.1", "--seeds", "2"]
     + ["--episodes", "4", "--at", "2,4"],
+    "bench_ac_phases.py": ["--algo", "ac-dvn", "--episodes", "4", "--eval-every", "2"],
 }
 
 
@@ -59,5 +60,10 @@ def test_script_runs_and_writes_json(tmp_path: Path, script: str) -> None:
         assert sorted((e["trial"], e["episode"]) for e in figures["evals"]) == [
             (f"sto-slip0.1-dqn-s{s}", e) for s in (0, 1) for e in (2, 4)
         ]
+    if script == "bench_ac_phases.py":  # the phases of the loop, the evaluations timed
+        phases = figures["phases"]
+        assert {"update", "train:act", "train:env.step", "curve_eval(hook)"} <= set(phases)
+        assert phases["train:act"]["calls"] == figures["env_steps"]
+        assert phases["final_eval:env.reset"]["calls"] == 20
     if script == "robustness.py":  # {condition: figures} of the A* oracle
         assert list(figures) == ["nominal"] and figures["nominal"]["success"] == 1.0
