@@ -32,6 +32,7 @@ CASES = {
         "--steps",
         "5",
     ],
+    "slip_optimum.py": ["--map", "physics5", "--slip", "0", "0.2", "--horizon", "30"],
     "bench_train.py": ["--episodes", "2", "--ks", "1,10,30", "--threads", "1"],
     "stochastic_pilot.py": ["--algo", "dqn", "--setting", "slip0.1", "--seeds", "2"]
     + ["--episodes", "4", "--at", "2,4"],
@@ -65,5 +66,8 @@ def test_script_runs_and_writes_json(tmp_path: Path, script: str) -> None:
         assert {"update", "train:act", "train:env.step", "curve_eval(hook)"} <= set(phases)
         assert phases["train:act"]["calls"] == figures["env_steps"]
         assert phases["final_eval:env.reset"]["calls"] == 20
+    if script == "slip_optimum.py":  # certain without slips, less with them
+        best = figures["best_success"]
+        assert best["0.0"] == 1.0 and 0.0 < best["0.2"] < 1.0
     if script == "robustness.py":  # {condition: figures} of the A* oracle
         assert list(figures) == ["nominal"] and figures["nominal"]["success"] == 1.0
