@@ -31,6 +31,12 @@ def scrambled(obs: np.ndarray, info: dict) -> int:
     return zlib.crc32(b"b" + np.asarray(obs, dtype=np.float32).tobytes()) % 4
 
 
+NEAR = ("flown_distance", "min_clearance")
+"""Sums over the flight's positions that may differ in their last bit with MuJoCo 4.0.1 on
+random:8:0.15:4:3 (flown_distance 7.186813810418574 vs ...573, min_clearance 2.934061376969622
+vs ...621; equal with 4.2.0; cause open): held to 1e-12 relative, everything else exact."""
+
+
 def same(a: dict, b: dict) -> bool:
     """Rollout dicts equal key for key, NaN equal to NaN."""
     if a.keys() != b.keys():
@@ -38,6 +44,8 @@ def same(a: dict, b: dict) -> bool:
     for key in a:
         x, y = a[key], b[key]
         if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
+            continue
+        if key in NEAR and type(x) is type(y) and math.isclose(x, y, rel_tol=1e-12):
             continue
         if x != y or type(x) is not type(y):
             return False
@@ -115,7 +123,11 @@ def _same_eval(got: dict, want: dict) -> None:
     for key in want:
         if key == "rollouts":
             assert all(same(x, y) for x, y in zip(got[key], want[key], strict=True))
-        elif not (isinstance(want[key], float) and math.isnan(want[key])):
+        elif isinstance(want[key], float) and math.isnan(want[key]):
+            continue
+        elif key in NEAR and isinstance(want[key], float):
+            assert math.isclose(got[key], want[key], rel_tol=1e-12), key
+        else:
             assert got[key] == want[key], key
 
 
