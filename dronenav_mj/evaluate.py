@@ -102,26 +102,17 @@ def rollout(
         if on_reset is not None:
             on_reset(obs, info)
         odometer = _Odometer(base) if physics else None
-        cells: list[Cell] = [start]
-        total, length = 0.0, 0
-        physics_steps, flight_time = 0, 0.0
-        min_clearance = math.inf
+        run = _Run(start, goal)
         terminated = truncated = False
         while not (terminated or truncated):
-            if max_steps is not None and length >= max_steps:
+            if max_steps is not None and run.length >= max_steps:
                 break
             before = base.cell
             action = policy(obs, info)
             if on_action is not None:
                 on_action(before, int(action))
             obs, reward, terminated, truncated, info = env.step(action)
-            total += float(reward)
-            length += 1
-            cells.append(tuple(info["cell"]))
-            physics_steps += int(info.get("physics_steps", 0))
-            flight_time += float(info.get("action_time", 0.0))
-            if "min_clearance" in info:
-                min_clearance = min(min_clearance, float(info["min_clearance"]))
+            run.add(float(reward), info)
             if trajectory and physics:
                 trace = info["trajectory"] if recorded else info.pop("trajectory")
                 pieces.append(trace if not pieces else trace[1:])
@@ -132,30 +123,8 @@ def rollout(
     finally:
         if physics:
             base.record_trajectory = recorded
-    ended = terminated or truncated
-    success = bool(info.get("is_success"))
-    optimum = optimal_length(base.grid, start, goal)
-    result: dict[str, Any] = {
-        "start": list(start),
-        "goal": list(goal),
-        "outcome": episode_outcome(info, truncated, ended),
-        "success": success,
-        "collision": bool(info.get("collision")),
-        "unstable": bool(info.get("unstable", False)),
-        "timeout": bool(truncated and not info.get("unstable", False)),
-        "return": total,
-        "length": length,
-        "optimal_length": optimum,
-        "path_ratio": length / optimum if success else math.nan,
-        "cells": [list(c) for c in cells],
-    }
-    if physics_steps:
-        result.update(
-            physics_steps=physics_steps,
-            flight_time=flight_time,
-            flown_distance=odometer.distance if odometer is not None else math.nan,
-            min_clearance=min_clearance,
-        )
+    distance = odometer.distance if odometer is not None else math.nan
+    result = run.result(base.grid, info, truncated, distance, ended=terminated or truncated)
     if trajectory and physics:
         result["trajectory"] = np.concatenate(pieces) if pieces else np.zeros((0, 4))
     return result
@@ -328,7 +297,7 @@ def vector_rollouts(
 
 
 class _Run:
-    """One copy's episode as rollout sums it up, step by step."""
+    """One episode summed up step by step: rollout's, and each vector copy's."""
 
     def __init__(self, start: Cell, goal: Cell) -> None:
         self.start, self.goal = start, goal
@@ -347,14 +316,16 @@ class _Run:
         if "min_clearance" in step:
             self.min_clearance = min(self.min_clearance, float(step["min_clearance"]))
 
-    def result(self, grid: Any, step: dict[str, Any], truncated: bool, distance: float) -> dict:
-        """The finished episode's rollout dict, from its last step's info."""
+    def result(
+        self, grid: Any, step: dict[str, Any], truncated: bool, distance: float, ended: bool = True
+    ) -> dict[str, Any]:
+        """The episode's rollout dict, from its last step's info (`ended` False: cut short)."""
         success = bool(step.get("is_success"))
         optimum = optimal_length(grid, self.start, self.goal)
         out: dict[str, Any] = {
             "start": list(self.start),
             "goal": list(self.goal),
-            "outcome": episode_outcome(step, truncated),
+            "outcome": episode_outcome(step, truncated, ended),
             "success": success,
             "collision": bool(step.get("collision")),
             "unstable": bool(step.get("unstable", False)),
